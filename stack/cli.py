@@ -1,0 +1,151 @@
+"""`holostep`: one command line for launching, in-process runs, schemas and the e-stop.
+
+User mistakes (bad files, bad --set, missing paths) end as one line on stderr and
+exit code 2; only bugs show a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from stack.compose import ComposeError, load
+
+EXIT_USAGE = 2
+
+
+def _run_dir(arg: str | None, name: str) -> Path:
+    if arg:
+        return Path(arg).resolve()
+    return (Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    from stack.launcher import Launcher
+
+    compose = load(args.file, args.set or [])
+    return Launcher(compose, _run_dir(args.run_dir, compose.name)).run()
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    if not args.inprocess:
+        return cmd_up(args)
+    from stack import inprocess
+
+    compose = load(args.file, args.set or [])
+    run_dir = _run_dir(args.run_dir, compose.name)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "compose.json").write_text(compose.model_dump_json(indent=2))
+    started = time.monotonic()
+
+    def progress(tick: int) -> None:
+        if tick % 1000 == 0:
+            print(f"\rholostep: tick {tick}  ({time.monotonic() - started:.1f} s)", end="", file=sys.stderr, flush=True)
+
+    try:
+        result = inprocess.run(compose, run_dir, progress)
+    except inprocess.InprocessError as exc:
+        print(f"\nholostep: {exc}", file=sys.stderr)
+        return 1
+    print(file=sys.stderr)
+    finished = result.finished
+    print(
+        f"holostep: in-process run {'ok' if result.ok else 'failed'} after {result.ticks} ticks"
+        + (f": {finished.text}" if finished else "")
+    )
+    for event in result.events:
+        if event.level in ("error", "critical"):
+            print(f"{event.source:>12} ! {event.level} {event.kind} {event.text}")
+    summary = run_dir / "summary.txt"
+    if summary.is_file():
+        print(summary.read_text().rstrip())
+    return 0 if result.ok else 1
+
+
+def cmd_schemas_export(args: argparse.Namespace) -> int:
+    from schemas.export import export
+
+    for path in export(Path(args.dir)):
+        print(path)
+    return 0
+
+
+def cmd_estop(args: argparse.Namespace) -> int:
+    from schemas.codec import encode
+    from schemas.messages import EStop
+    from stack import keys
+    from stack.session import open_client
+
+    session = open_client(args.connect)
+    try:
+        payload, encoding = encode(EStop(source="cli", reason=args.reason))
+        session.put(keys.absolute(args.robot, "estop"), payload, encoding=encoding)
+        time.sleep(0.2)  # let the put leave before the session closes
+    finally:
+        session.close()
+    print(f"holostep: e-stop sent to holostep/{args.robot}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="holostep", description="Distributed stack for a 7-wheel step-climbing vehicle.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def launch_args(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("file", help="compose file, e.g. compose/step125.yaml")
+        sp.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            help="override a field, value parsed as YAML (e.g. estimator.method=standard); repeatable",
+        )
+        sp.add_argument("--run-dir", help="where logs, pids and results go (default runs/<name>-<time>)")
+
+    up = sub.add_parser("up", help="launch a process set from a compose file")
+    launch_args(up)
+    up.set_defaults(func=cmd_up)
+
+    run = sub.add_parser("run", help="run a compose file; --inprocess composes every node in one process")
+    launch_args(run)
+    run.add_argument("--inprocess", action="store_true", help="no Zenoh, one process: the reference run")
+    run.set_defaults(func=cmd_run)
+
+    schemas = sub.add_parser("schemas", help="message schemas")
+    ssub = schemas.add_subparsers(dest="schemas_command", required=True, metavar="ACTION")
+    exp = ssub.add_parser("export", help="write one JSON Schema file per message type")
+    exp.add_argument("dir")
+    exp.set_defaults(func=cmd_schemas_export)
+
+    estop = sub.add_parser("estop", help="send an e-stop to a running robot")
+    estop.add_argument("--robot", required=True, help="robot name (the namespace holostep/<robot>)")
+    estop.add_argument(
+        "--connect",
+        action="append",
+        required=True,
+        metavar="ENDPOINT",
+        help="router endpoint, e.g. tcp/127.0.0.1:7447 (see the run dir's router.json)",
+    )
+    estop.add_argument("--reason", default="operator e-stop")
+    estop.set_defaults(func=cmd_estop)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())  # compose files name modules of the project they live in, as python -m would
+    try:
+        return args.func(args)
+    except ComposeError as exc:
+        print(f"holostep: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("holostep: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,195 @@
+"""Process sets (`compose/*.yaml`): the model, `--set` overrides, and one-line errors.
+
+The stack knows nothing of wheels: `scene` and each service's `settings` are opaque
+here and validated by the service module that owns them (its `Settings` model and
+optional `check(compose)`), so a typo anywhere still fails before a process starts.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Literal
+
+import pydantic
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class ComposeError(Exception):
+    """A user mistake in a compose file or a --set: one line, exit 2, no traceback."""
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Restart(Strict):
+    policy: Literal["no", "on-failure"] = "no"
+    max_restarts: int = Field(3, ge=0)
+
+
+class Service(Strict):
+    module: str = Field(description="python module with Settings and build(ctx)")
+    replicas: int = Field(1, ge=1, le=64)
+    settings: dict[str, Any] = Field(default_factory=dict)
+    restart: Restart = Field(default_factory=Restart)
+    host: str = "local"
+
+
+class Router(Strict):
+    embedded: bool = Field(True, description="open a router inside the launcher; else use endpoints")
+    endpoints: list[str] = Field(default_factory=list, description="zenoh endpoints, e.g. tcp/127.0.0.1:7447")
+    port: int | None = Field(None, ge=1, le=65535, description="embedded router's loopback port; free one if unset")
+
+
+class Rates(Strict):
+    control_hz: float = Field(200.0, gt=0, le=10000)
+    physics_hz: float = Field(1000.0, gt=0, le=100000)
+
+
+class Timeouts(Strict):
+    ready_s: float = Field(60.0, gt=0, description="every node's liveliness token must be up by then")
+    lockstep_s: float = Field(5.0, gt=0, description="a missing lockstep input past this is a fault")
+    first_tick_s: float = Field(30.0, gt=0, description="the same for tick 0, which waits for start-up")
+    stop_s: float = Field(3.0, gt=0, description="grace between SIGTERM and SIGKILL on shutdown")
+
+
+class Compose(Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
+    robot: str | None = Field(None, pattern=r"^[A-Za-z0-9_-]+$", description="namespace; default: the name")
+    mode: Literal["lockstep", "realtime"] = "lockstep"
+    seed: int = 0
+    rates: Rates = Field(default_factory=Rates)
+    router: Router = Field(default_factory=Router)
+    timeouts: Timeouts = Field(default_factory=Timeouts)
+    vehicle: str | None = Field(None, description="vehicle file, relative to the compose file")
+    scene: dict[str, Any] = Field(default_factory=dict)
+    services: dict[str, Service] = Field(min_length=1)
+    source: str = Field("", description="the file this was loaded from (set by the loader)")
+
+    @property
+    def robot_name(self) -> str:
+        return self.robot or self.name
+
+    def node_ids(self) -> list[tuple[str, int, str]]:
+        """(service, index, node id) in start order."""
+        out = []
+        for name, svc in self.services.items():
+            for i in range(svc.replicas):
+                out.append((name, i, name if svc.replicas == 1 else f"{name}.{i}"))
+        return out
+
+
+def apply_set(raw: dict[str, Any], assignment: str) -> None:
+    """`section.key=value`; the value is YAML. A service name as first segment means its settings."""
+    path, sep, text = assignment.partition("=")
+    if not sep or not path:
+        raise ComposeError(f"--set {assignment!r}: expected dotted.key=value")
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ComposeError(f"--set {assignment!r}: value is not YAML ({exc.problem})") from None
+    parts = path.split(".")
+    services = raw.get("services") or {}
+    if parts[0] in services and parts[0] not in Compose.model_fields:
+        if len(parts) > 1 and parts[1] in Service.model_fields and parts[1] != "settings":
+            parts = ["services", *parts]
+        else:
+            parts = ["services", parts[0], "settings", *parts[1:]]
+    elif parts[0] not in Compose.model_fields:
+        allowed = ", ".join(sorted([*Compose.model_fields, *services]))
+        raise ComposeError(f"--set {path}: no section {parts[0]!r}; allowed: {allowed}")
+    node = raw
+    for part in parts[:-1]:
+        nxt = node.get(part)
+        if nxt is None:
+            nxt = node[part] = {}
+        if not isinstance(nxt, dict):
+            raise ComposeError(f"--set {path}: {part!r} is not a section")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def load(path: str | Path, sets: list[str] = ()) -> Compose:
+    path = Path(path)
+    if not path.is_file():
+        raise ComposeError(f"{path}: no such compose file")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark else ""
+        raise ComposeError(f"{path}:{where} not valid YAML ({getattr(exc, 'problem', exc)})") from None
+    if not isinstance(raw, dict):
+        raise ComposeError(f"{path}: expected a mapping at the top level")
+    for assignment in sets:
+        apply_set(raw, assignment)
+    try:
+        compose = Compose.model_validate({**raw, "source": str(path.resolve())})
+    except pydantic.ValidationError as exc:
+        raise ComposeError(f"{path}: {describe(exc)}") from None
+    if compose.vehicle is not None:
+        vehicle = (path.parent / compose.vehicle).resolve()
+        compose = compose.model_copy(update={"vehicle": str(vehicle)})
+    for name, svc in compose.services.items():
+        module = service_module(path, name, svc)
+        try:
+            module.Settings.model_validate(svc.settings)
+        except pydantic.ValidationError as exc:
+            raise ComposeError(f"{path}: services.{name}.settings.{describe(exc)}") from None
+        check = getattr(module, "check", None)
+        if check is not None:
+            try:
+                check(compose)
+            except ValueError as exc:
+                raise ComposeError(f"{path}: {exc}") from None
+    return compose
+
+
+def service_module(path: Path, name: str, svc: Service) -> ModuleType:
+    try:
+        module = importlib.import_module(svc.module)
+    except ImportError as exc:
+        raise ComposeError(f"{path}: services.{name}.module: cannot import {svc.module!r} ({exc})") from None
+    if not hasattr(module, "Settings") or not hasattr(module, "build"):
+        raise ComposeError(f"{path}: services.{name}.module: {svc.module!r} has no Settings and build(ctx)")
+    return module
+
+
+def describe(exc: pydantic.ValidationError) -> str:
+    """The first error as `field.path: what is wrong (given: value)`."""
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown field"
+        parent = _model_at(exc, err["loc"][:-1])
+        if parent is not None:
+            msg += f"; allowed: {', '.join(parent.model_fields)}"
+    elif "input" in err and err["type"] != "missing" and not isinstance(err["input"], dict):
+        msg += f" (given: {err['input']!r})"
+    return f"{loc}: {msg}"
+
+
+def _model_at(exc: pydantic.ValidationError, loc: tuple) -> type[BaseModel] | None:
+    """The model that owns `loc`, to list the allowed fields beside an unknown one."""
+    if exc.title != "Compose":
+        return None
+    model: type[BaseModel] = Compose
+    parts = list(loc)
+    while parts:
+        part = parts.pop(0)
+        if model is Compose and part == "services":
+            if not parts:
+                return None
+            parts.pop(0)  # the service's name
+            model = Service
+            continue
+        field = model.model_fields.get(part) if isinstance(part, str) else None
+        ann = field.annotation if field is not None else None
+        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            return None
+        model = ann
+    return model

@@ -1,0 +1,128 @@
+"""Every node of a compose file in one process, no Zenoh: the reference a distributed run must equal.
+
+Delivery is by the same key patterns and the same TickGate, so each node sees exactly
+the inputs it would see on Zenoh; only the transport is gone.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from schemas.base import Message
+from schemas.messages import Event, RunInfo
+from stack import keys
+from stack.compose import Compose
+from stack.gate import TickGate
+from stack.node import Node, Outputs
+from stack.runner import SeqStamper
+from stack.worker import build_node
+
+
+class InprocessError(RuntimeError):
+    """No node can step: a wiring mistake (an input nobody publishes)."""
+
+
+@dataclass
+class _Slot:
+    node: Node
+    gate: TickGate
+    patterns: list[tuple[str, str]]  # (input name, relative key pattern)
+    out_keys: dict[str, tuple[str, tuple[str, ...]]]
+    tick: int = 0
+
+
+@dataclass
+class InprocessResult:
+    ok: bool
+    ticks: int
+    events: list[Event] = field(default_factory=list)
+    finished: Event | None = None
+
+
+class Bus:
+    def __init__(self, slots: list[_Slot]) -> None:
+        self.slots = slots
+        self.watchers = [s.node for s in slots if s.node.watch is not None]
+        self.stamp = SeqStamper()
+        self.events: list[Event] = []
+        self.finished: Event | None = None
+
+    def deliver(self, rel: str, msg: Message) -> None:
+        for slot in self.slots:
+            for name, pattern in slot.patterns:
+                if keys.matches(pattern, rel):
+                    slot.gate.offer(name, rel, msg)
+        if self.watchers:
+            seq = int.from_bytes(self.stamp(rel), "little")
+            for node in self.watchers:
+                if keys.matches(node.watch, rel):
+                    node.on_message(rel, msg, seq)
+
+    def publish(self, slot: _Slot, outputs: Outputs) -> None:
+        for name, value in outputs.items():
+            pattern, fields = slot.out_keys[name]
+            for msg in value if isinstance(value, list) else [value]:
+                self.deliver(pattern.format(**{f: getattr(msg, f) for f in fields}) if fields else pattern, msg)
+
+    def emitter(self, node_id: str) -> Callable[..., None]:
+        def emit(kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:
+            event = Event(
+                source=node_id, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data
+            )
+            self.events.append(event)
+            if kind == "run.finished" and self.finished is None:
+                self.finished = event
+            self.deliver(f"{keys.EVENTS}/{node_id}", event)
+
+        return emit
+
+
+def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None = None) -> InprocessResult:
+    if compose.mode != "lockstep":
+        raise InprocessError("in-process runs are lockstep only; use --set mode=lockstep")
+    slots = []
+    for service, index, _ in compose.node_ids():
+        node = build_node(compose, service, index, run_dir)
+        patterns = [(inp.name, inp.key.format(i=index)) for inp in node.inputs]
+        out_keys = {out.name: keys.template(out.key, index) for out in node.outputs}
+        slots.append(_Slot(node, TickGate(node.inputs), patterns, out_keys))
+    bus = Bus(slots)
+    for slot in slots:
+        slot.node.emit = bus.emitter(slot.node.ctx.node_id)
+    steppers = [s for s in slots if s.node.inputs or s.node.outputs]
+    bus.deliver(
+        keys.RUN_START,
+        RunInfo(
+            run=compose.name,
+            robot=compose.robot_name,
+            mode=compose.mode,
+            seed=compose.seed,
+            control_hz=compose.rates.control_hz,
+            nodes=[n for _, _, n in compose.node_ids()],
+        ),
+    )
+    ticks = 0
+    try:
+        while bus.finished is None:
+            stepped = False
+            for slot in steppers:
+                while bus.finished is None and slot.gate.ready(slot.tick):
+                    bus.publish(slot, slot.node.step(slot.tick, slot.gate.take(slot.tick)))
+                    slot.tick += 1
+                    stepped = True
+            if not stepped:
+                stuck = {s.node.ctx.node_id: s.gate.missing(s.tick) for s in steppers}
+                raise InprocessError(f"no node can step; waiting for {stuck}")
+            low = min(s.tick for s in steppers)
+            if progress is not None and low > ticks:
+                progress(low)
+            ticks = low
+    finally:
+        for slot in slots:
+            slot.node.close()
+    ok = bool(bus.finished.data.get("ok", True)) and not any(e.level == "critical" for e in bus.events)
+    return InprocessResult(ok=ok, ticks=ticks, events=bus.events, finished=bus.finished)

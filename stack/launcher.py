@@ -1,0 +1,260 @@
+"""`holostep up`: a router, one OS process per replica, readiness, the run, an ordered stop.
+
+No child outlives the launcher: children get PR_SET_PDEATHSIG, so even a SIGKILLed
+launcher takes them down, and every normal or abnormal end stops them by PID.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+import zenoh
+
+from schemas.codec import SchemaError, decode, encode
+from schemas.messages import Event, RunInfo
+from stack import keys
+from stack.compose import Compose
+from stack.session import open_client, open_router
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+POLL_S = 0.02
+
+
+_echo_lock = threading.Lock()
+
+
+def echo_line(line: str) -> None:
+    """Log pumps of many children print at once: one whole line at a time."""
+    with _echo_lock:
+        sys.stdout.write(line + "\n")
+        sys.stdout.flush()
+
+
+def _die_with_parent() -> None:
+    """Runs in the child before exec: SIGTERM when the launcher dies, however it dies."""
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    os.setpgid(0, 0)  # own process group: a terminal's Ctrl-C reaches the launcher, which stops us in order
+
+
+@dataclass
+class Child:
+    service: str
+    index: int
+    node_id: str
+    proc: subprocess.Popen
+    restarts: int = 0
+
+
+class Launcher:
+    def __init__(self, compose: Compose, run_dir: Path, echo: Callable[[str], None] = echo_line) -> None:
+        self.compose = compose
+        self.run_dir = run_dir
+        self.echo = echo
+        self.robot = compose.robot_name
+        self.children: dict[str, Child] = {}
+        self.alive: set[str] = set()
+        self.lost: list[str] = []
+        self.outcome: tuple[int, str] | None = None
+        self.lock = threading.Lock()
+        self.running = False
+        self.log_threads: list[threading.Thread] = []
+
+    # ---- start --------------------------------------------------------------------------
+    def run(self) -> int:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "logs").mkdir(exist_ok=True)
+        (self.run_dir / "compose.json").write_text(self.compose.model_dump_json(indent=2))
+        previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        session, endpoints = self._open_session()
+        (self.run_dir / "router.json").write_text(json.dumps({"endpoints": endpoints}, indent=2))
+        subs = [
+            session.declare_subscriber(keys.absolute(self.robot, f"{keys.EVENTS}/**"), self._on_event),
+            session.liveliness().declare_subscriber(
+                keys.absolute(self.robot, f"{keys.NODE_TOKENS}/**"), self._on_token, history=True
+            ),
+        ]
+        try:
+            for service, index, node_id in self.compose.node_ids():
+                self._spawn(service, index, node_id)
+            self._write_pids()
+            self.echo(
+                f"holostep: {len(self.children)} processes, router {', '.join(endpoints)}, run dir {self.run_dir}"
+            )
+            if self._wait_ready():
+                self._start(session)
+                self._monitor()
+        finally:
+            self._stop_all()
+            for sub in subs:
+                sub.undeclare()
+            session.close()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+        code, why = self.outcome or (EXIT_FAILED, "stopped")
+        self.echo(f"holostep: {why}")
+        summary = self.run_dir / "summary.txt"
+        if summary.is_file():
+            self.echo(summary.read_text().rstrip())
+        return code
+
+    def _open_session(self) -> tuple[zenoh.Session, list[str]]:
+        router = self.compose.router
+        if router.embedded:
+            session, endpoint = open_router(router.port)
+            return session, [endpoint]
+        return open_client(router.endpoints), list(router.endpoints)
+
+    def _spawn(self, service: str, index: int, node_id: str, restarts: int = 0) -> None:
+        log = (self.run_dir / "logs" / f"{node_id}.log").open("ab")
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [os.getcwd(), os.environ.get("PYTHONPATH")]))}
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "stack.worker", str(self.run_dir), service, str(index)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,
+            env=env,
+        )
+        self.children[node_id] = Child(service, index, node_id, proc, restarts)
+        thread = threading.Thread(target=self._pump, args=(node_id, proc.stdout, log), daemon=True)
+        thread.start()
+        self.log_threads.append(thread)
+
+    def _pump(self, node_id: str, stream: IO[bytes], log: IO[bytes]) -> None:
+        with log:
+            for raw in stream:
+                log.write(raw)
+                log.flush()
+                self.echo(f"{node_id:>12} | {raw.decode(errors='replace').rstrip()}")
+
+    def _write_pids(self) -> None:
+        pids = {node_id: c.proc.pid for node_id, c in self.children.items()}
+        (self.run_dir / "processes.json").write_text(json.dumps(pids, indent=2))
+
+    def _wait_ready(self) -> bool:
+        deadline = time.monotonic() + self.compose.timeouts.ready_s
+        want = set(self.children)
+        while self.outcome is None:
+            with self.lock:
+                if want <= self.alive:
+                    return True
+                missing = sorted(want - self.alive)
+            if self._check_children():
+                return False
+            if time.monotonic() > deadline:
+                self._finish(EXIT_FAILED, f"not ready within {self.compose.timeouts.ready_s:g} s: {', '.join(missing)}")
+                return False
+            time.sleep(POLL_S)
+        return False
+
+    def _start(self, session: zenoh.Session) -> None:
+        info = RunInfo(
+            run=self.run_dir.name,
+            robot=self.robot,
+            mode=self.compose.mode,
+            seed=self.compose.seed,
+            control_hz=self.compose.rates.control_hz,
+            nodes=list(self.children),
+        )
+        payload, encoding = encode(info)
+        session.put(keys.absolute(self.robot, keys.RUN_START), payload, encoding=encoding)
+        self.running = True
+        self.echo(f"holostep: all {len(self.children)} nodes ready; run started ({self.compose.mode})")
+
+    # ---- watch --------------------------------------------------------------------------
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        node_id = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self.lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(node_id)
+            else:
+                self.alive.discard(node_id)
+                if self.running and self.outcome is None:
+                    self.lost.append(node_id)
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        try:
+            event = decode(sample.payload.to_bytes(), sample.encoding, Event)
+        except SchemaError:
+            return
+        if event.level in ("warning", "error", "critical") or event.kind == "run.finished":
+            self.echo(f"{event.source:>12} ! {event.level} {event.kind} {event.text}")
+        if event.kind == "run.finished":
+            ok = bool(event.data.get("ok", True))
+            self._finish(EXIT_OK if ok else EXIT_FAILED, f"run finished ({'ok' if ok else 'failed'}): {event.text}")
+        elif event.level == "critical":
+            self._finish(EXIT_FAILED, f"critical fault from {event.source}: {event.kind} {event.text}")
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        self._finish(EXIT_INTERRUPTED, f"interrupted by {signal.Signals(signum).name}")
+
+    def _finish(self, code: int, why: str) -> None:
+        with self.lock:
+            if self.outcome is None:
+                self.outcome = (code, why)
+
+    def _monitor(self) -> None:
+        while self.outcome is None:
+            if self._check_children():
+                return
+            with self.lock:
+                lost = list(self.lost)
+            if lost:
+                self._finish(EXIT_FAILED, f"lost liveliness of {', '.join(lost)}")
+                return
+            time.sleep(POLL_S)
+
+    def _check_children(self) -> bool:
+        """True when a child's exit ends the run; restarts those whose policy allows it."""
+        for node_id, child in list(self.children.items()):
+            rc = child.proc.poll()
+            if rc is None:
+                continue
+            policy = self.compose.services[child.service].restart
+            if policy.policy == "on-failure" and rc != 0 and child.restarts < policy.max_restarts:
+                self.echo(f"holostep: {node_id} exited with {rc}; restart {child.restarts + 1}/{policy.max_restarts}")
+                with self.lock:
+                    self.lost = [n for n in self.lost if n != node_id]
+                self._spawn(child.service, child.index, node_id, child.restarts + 1)
+                self._write_pids()
+                continue
+            self._finish(EXIT_FAILED, f"{node_id} (pid {child.proc.pid}) exited with {_describe_rc(rc)}")
+            return True
+        return False
+
+    # ---- stop ---------------------------------------------------------------------------
+    def _stop_all(self) -> None:
+        """Reverse start order, one service at a time (its replicas together): control first,
+        the plant after, and the recorder, listed first, last so it sees everything."""
+        waves: dict[str, list[Child]] = {}
+        for child in self.children.values():
+            waves.setdefault(child.service, []).append(child)
+        for wave in reversed(list(waves.values())):
+            running = [c for c in wave if c.proc.poll() is None]
+            for child in running:
+                child.proc.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + self.compose.timeouts.stop_s
+            for child in running:
+                try:
+                    child.proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+                except subprocess.TimeoutExpired:
+                    child.proc.kill()
+                    child.proc.wait()
+        for thread in self.log_threads:
+            thread.join(timeout=1.0)
+
+
+def _describe_rc(rc: int) -> str:
+    return f"signal {signal.Signals(-rc).name}" if rc < 0 else f"code {rc}"

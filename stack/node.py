@@ -1,0 +1,98 @@
+"""What a service is: declared inputs and outputs and a `step` per tick.
+
+The same Node runs in its own process on Zenoh (stack.runner) and beside the others
+in one process (stack.inprocess); only the delivery differs, so the two runs agree
+bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel
+
+from schemas.base import Message
+
+Outputs = dict[str, Message | list[Message]]
+EmitEvent = Callable[..., None]
+
+
+@dataclass(frozen=True)
+class Input:
+    """An input key. `key` is relative to the namespace; `{i}` is the replica index.
+
+    lockstep: tick k waits for this input's message of tick k - delay (count of them
+    for a wildcard fan-in); `waited=False` inputs are side channels (e-stop, operator
+    commands) that are used as latest and never waited for.
+    realtime: the node steps when a `trigger` input arrives; an input older than
+    `max_age` seconds counts as missing (None).
+    """
+
+    name: str
+    type: type[Message]
+    key: str
+    delay: int = 0
+    count: int = 1
+    trigger: bool = False
+    waited: bool = True
+    max_age: float | None = None
+
+
+@dataclass(frozen=True)
+class Output:
+    """An output key; placeholders other than `{i}` are filled from the message's fields."""
+
+    name: str
+    type: type[Message]
+    key: str
+
+
+@dataclass
+class NodeContext:
+    service: str
+    index: int
+    replicas: int
+    settings: BaseModel
+    compose: Any  # stack.compose.Compose; Any to keep this module import-light
+    run_dir: Path
+
+    @property
+    def node_id(self) -> str:
+        return self.service if self.replicas == 1 else f"{self.service}.{self.index}"
+
+
+class Node:
+    """Base of every service. Subclasses set `inputs`/`outputs` and implement `step`."""
+
+    inputs: list[Input]
+    outputs: list[Output]
+    watch: str | None = None  # a pattern of keys to observe as they come (the recorder)
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self.ctx = ctx
+        self.emit: EmitEvent = lambda *a, **k: None  # bound by the runtime
+        self.inputs = []
+        self.outputs = []
+
+    def step(self, tick: int, inputs: dict[str, Any]) -> Outputs:
+        raise NotImplementedError
+
+    def on_fault(self, tick: int, reason: str) -> Outputs:
+        """The safe action when an input is missing past its timeout; default: publish nothing."""
+        return {}
+
+    def on_message(self, key: str, msg: Message, seq: int | None) -> None:
+        """Called for every message on `watch` keys, with the publisher's per-key sequence number."""
+
+    def close(self) -> None:
+        """Release resources; called once on shutdown, in lockstep after the last step."""
+
+
+@dataclass
+class Stats:
+    steps: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+    faults: int = 0

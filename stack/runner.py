@@ -1,0 +1,262 @@
+"""A Node on Zenoh: subscriptions, publishers, liveliness, the tick loop, shutdown.
+
+Lockstep traffic uses reliable delivery with blocking congestion control: with
+`drop`, one lost message stalls the whole run.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import signal
+import struct
+import threading
+import time
+from typing import Any
+
+import zenoh
+
+from schemas.base import Message
+from schemas.codec import SchemaError, decode, encode, type_of_encoding
+from schemas.messages import Event, RunInfo
+from stack import keys
+from stack.gate import TickGate
+from stack.node import Input, Node, Outputs, Stats
+
+log = logging.getLogger("holostep.runner")
+
+SEQ = struct.Struct("<Q")
+REJECT_EVENTS_IN_FULL = 100  # then one event every REJECT_EVENT_EVERY, so a flood cannot flood the bus
+REJECT_EVENT_EVERY = 100
+
+
+class SeqStamper:
+    """Per-key sequence numbers in the attachment, so a recorder can count gaps."""
+
+    def __init__(self) -> None:
+        self._next: dict[str, int] = {}
+
+    def __call__(self, key: str) -> bytes:
+        n = self._next.get(key, 0)
+        self._next[key] = n + 1
+        return SEQ.pack(n)
+
+
+class NodeRunner:
+    def __init__(
+        self,
+        node: Node,
+        session: zenoh.Session,
+        robot: str,
+        mode: str,
+        control_hz: float,
+        timeout_s: float,
+        first_timeout_s: float,
+    ) -> None:
+        self.node = node
+        self.session = session
+        self.robot = robot
+        self.mode = mode
+        self.period = 1.0 / control_hz
+        self.timeout_s = timeout_s
+        self.first_timeout_s = first_timeout_s
+        self.node_id = node.ctx.node_id
+        self.gate = TickGate(node.inputs)
+        self.stats = Stats()
+        self.cond = threading.Condition()
+        self.stop = threading.Event()
+        self.started = threading.Event()
+        self.triggered = 0
+        self._stamp = SeqStamper()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._events: queue.Queue[Event | None] = queue.Queue()
+        self._entities: list[Any] = []
+        self._out_keys = {out.name: keys.template(out.key, node.ctx.index) for out in node.outputs}
+        node.emit = self.emit
+
+    # ---- wiring -------------------------------------------------------------------------
+    def declare(self) -> None:
+        """Subscribers first, the liveliness token last: a visible token means ready to receive."""
+        for inp in self.node.inputs:
+            key = keys.absolute(self.robot, inp.key.format(i=self.node.ctx.index))
+            self._entities.append(self.session.declare_subscriber(key, self._on_input(inp)))
+        if self.node.watch is not None:
+            key = keys.absolute(self.robot, self.node.watch)
+            self._entities.append(self.session.declare_subscriber(key, self._on_watch))
+        self._entities.append(
+            self.session.declare_subscriber(keys.absolute(self.robot, keys.RUN_START), self._on_start)
+        )
+        self._event_thread = threading.Thread(target=self._send_events, name="events", daemon=True)
+        self._event_thread.start()
+        token_key = keys.absolute(self.robot, f"{keys.NODE_TOKENS}/{self.node_id}")
+        self._entities.append(self.session.liveliness().declare_token(token_key))
+
+    def _on_input(self, inp: Input):
+        def callback(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)
+            try:
+                msg = decode(sample.payload.to_bytes(), sample.encoding, inp.type)
+            except SchemaError as exc:
+                self._reject(key, str(exc))
+                return
+            with self.cond:
+                if self.gate.offer(inp.name, key, msg):
+                    self.triggered += 1
+                self.cond.notify_all()
+
+        return callback
+
+    def _on_watch(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            cls = type_of_encoding(sample.encoding)
+            msg = decode(sample.payload.to_bytes(), sample.encoding, cls)
+        except SchemaError as exc:
+            self._reject(key, str(exc))
+            return
+        att = sample.attachment
+        seq = SEQ.unpack(att.to_bytes())[0] if att is not None and len(att.to_bytes()) == SEQ.size else None
+        self.node.on_message(keys.relative(self.robot, key), msg, seq)
+
+    def _on_start(self, sample: zenoh.Sample) -> None:
+        try:
+            decode(sample.payload.to_bytes(), sample.encoding, RunInfo)
+        except SchemaError as exc:
+            self._reject(str(sample.key_expr), str(exc))
+            return
+        self.started.set()
+        with self.cond:
+            self.cond.notify_all()
+
+    def _reject(self, key: str, why: str) -> None:
+        with self.cond:
+            n = self.stats.rejected.get(key, 0) + 1
+            self.stats.rejected[key] = n
+        if n <= REJECT_EVENTS_IN_FULL or n % REJECT_EVENT_EVERY == 0:
+            self.emit("input.rejected", f"{key}: {why}", level="warning", key=key, count=n)
+
+    # ---- publishing ---------------------------------------------------------------------
+    def emit(self, kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:
+        event = Event(
+            source=self.node_id, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data
+        )
+        log.log(logging.WARNING if level in ("warning", "error", "critical") else logging.INFO, "%s %s", kind, text)
+        self._events.put(event)
+
+    def _send_events(self) -> None:
+        key = keys.absolute(self.robot, f"{keys.EVENTS}/{self.node_id}")
+        while (event := self._events.get()) is not None:
+            self._put(key, event)
+
+    def _put(self, key: str, msg: Message) -> None:
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+            self._publishers[key] = pub
+        payload, encoding = encode(msg)
+        pub.put(payload, encoding=encoding, attachment=self._stamp(key))
+
+    def publish(self, outputs: Outputs) -> None:
+        for name, value in outputs.items():
+            pattern, fields = self._out_keys[name]
+            for msg in value if isinstance(value, list) else [value]:
+                rel = pattern.format(**{f: getattr(msg, f) for f in fields}) if fields else pattern
+                self._put(keys.absolute(self.robot, rel), msg)
+
+    # ---- the loop -----------------------------------------------------------------------
+    def run(self) -> None:
+        self._wait_start()
+        if self.mode == "lockstep":
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+
+    def _wait_start(self) -> None:
+        with self.cond:
+            while not self.started.is_set() and not self.stop.is_set():
+                self.cond.wait(0.5)
+
+    def _run_lockstep(self) -> None:
+        k = 0
+        while (inputs := self._await_tick(k)) is not None:
+            self.publish(self.node.step(k, inputs))
+            self.stats.steps += 1
+            k += 1
+
+    def _await_tick(self, k: int) -> dict[str, Any] | None:
+        """Inputs of tick k, or None once stopped. Past the timeout: one fault, then keep waiting
+        in the safe state; the launcher decides the run's fate, the node never hangs silently."""
+        deadline = time.monotonic() + (self.first_timeout_s if k == 0 else self.timeout_s)
+        with self.cond:
+            while not self.gate.ready(k):
+                left = deadline - time.monotonic()
+                if self.stop.is_set():
+                    return None
+                if left <= 0:
+                    missing = self.gate.missing(k)
+                    break
+                self.cond.wait(left)
+            else:
+                return self.gate.take(k)
+        self._fault(k, missing)
+        with self.cond:
+            while not self.gate.ready(k):
+                if self.stop.is_set():
+                    return None
+                self.cond.wait(0.5)
+            return self.gate.take(k)
+
+    def _fault(self, k: int, missing: list[str]) -> None:
+        self.stats.faults += 1
+        reason = f"tick {k}: no {', '.join(missing)} within {self.timeout_s:g} s"
+        self.emit("fault.timeout", reason, level="critical", tick=k, missing=missing)
+        self.publish(self.node.on_fault(k, reason))
+
+    def _run_realtime(self) -> None:
+        has_trigger = any(inp.trigger for inp in self.node.inputs)
+        k = 0
+        next_at = time.monotonic()
+        seen = 0
+        while not self.stop.is_set():
+            with self.cond:
+                if has_trigger:
+                    while self.triggered == seen and not self.stop.is_set():
+                        self.cond.wait(0.5)
+                    seen = self.triggered
+                else:
+                    next_at += self.period
+                    delay = next_at - time.monotonic()
+                    if delay > 0:
+                        self.cond.wait_for(self.stop.is_set, delay)
+                    else:
+                        next_at = time.monotonic()  # overran: do not try to catch up in a burst
+                if self.stop.is_set():
+                    return
+                inputs = self.gate.latest()
+            self.publish(self.node.step(k, inputs))
+            self.stats.steps += 1
+            k += 1
+
+    # ---- shutdown -----------------------------------------------------------------------
+    def request_stop(self, *_: Any) -> None:
+        self.stop.set()
+        with self.cond:
+            self.cond.notify_all()
+
+    def install_signals(self) -> None:
+        signal.signal(signal.SIGINT, self.request_stop)
+        signal.signal(signal.SIGTERM, self.request_stop)
+
+    def close(self) -> None:
+        self.node.close()
+        self.emit("node.stopped", "", steps=self.stats.steps, rejected=self.stats.rejected, faults=self.stats.faults)
+        self._events.put(None)
+        self._event_thread.join(timeout=2.0)
+        for entity in reversed(self._entities):
+            entity.undeclare()
+        for pub in self._publishers.values():
+            pub.undeclare()

@@ -1,0 +1,33 @@
+"""Zenoh sessions from a run's router settings: client of the run's router, scouting off."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import zenoh
+
+
+def config(mode: str, connect: list[str] = (), listen: list[str] = (), multicast: bool = False) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    return conf
+
+
+def free_loopback_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def open_router(port: int | None = None) -> tuple[zenoh.Session, str]:
+    """An embedded router: the launcher's own Python session in router mode."""
+    endpoint = f"tcp/127.0.0.1:{port or free_loopback_port()}"
+    return zenoh.open(config("router", listen=[endpoint])), endpoint
+
+
+def open_client(endpoints: list[str]) -> zenoh.Session:
+    return zenoh.open(config("client", connect=endpoints))

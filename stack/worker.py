@@ -1,0 +1,71 @@
+"""One service replica as its own OS process: `python -m stack.worker RUN_DIR SERVICE INDEX`.
+
+The launcher has already validated everything, so a failure here is a bug or a
+crash, and it is reported as a critical event before the process exits non-zero.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+import sys
+from pathlib import Path
+
+from stack import logs
+from stack.compose import Compose
+from stack.node import Node, NodeContext
+from stack.runner import NodeRunner
+from stack.session import open_client
+
+log = logging.getLogger("holostep.worker")
+
+
+def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Node:
+    spec = compose.services[service]
+    module = importlib.import_module(spec.module)
+    ctx = NodeContext(
+        service=service,
+        index=index,
+        replicas=spec.replicas,
+        settings=module.Settings.model_validate(spec.settings),
+        compose=compose,
+        run_dir=run_dir,
+    )
+    return module.build(ctx)
+
+
+def main(argv: list[str]) -> int:
+    run_dir, service, index = Path(argv[0]), argv[1], int(argv[2])
+    compose = Compose.model_validate_json((run_dir / "compose.json").read_text())
+    endpoints = json.loads((run_dir / "router.json").read_text())["endpoints"]
+    replicas = compose.services[service].replicas
+    logs.setup(service if replicas == 1 else f"{service}.{index}")
+    node = build_node(compose, service, index, run_dir)
+    session = open_client(endpoints)
+    runner = NodeRunner(
+        node,
+        session,
+        robot=compose.robot_name,
+        mode=compose.mode,
+        control_hz=compose.rates.control_hz,
+        timeout_s=compose.timeouts.lockstep_s,
+        first_timeout_s=compose.timeouts.first_tick_s,
+    )
+    runner.install_signals()
+    runner.declare()
+    rc = 0
+    try:
+        runner.run()
+    except Exception as exc:  # a crash must reach the launcher as an event, then end the process
+        log.exception("step failed")
+        runner.emit("node.crashed", f"{type(exc).__name__}: {exc}", level="critical")
+        rc = 1
+    finally:
+        runner.close()
+        session.close()
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
