@@ -1,0 +1,77 @@
+"""Helpers to run the real CLI as a user would, and to prove no process is left behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def holostep(*args: str, timeout: float = 600, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "stack.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, **kw
+    )
+
+
+def start_holostep(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "stack.cli", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def wait_for_line(proc: subprocess.Popen, needle: str, timeout: float = 60) -> list[str]:
+    seen = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        seen.append(line)
+        if needle in line:
+            return seen
+    raise AssertionError(f"{needle!r} not seen; got:\n{''.join(seen[-30:])}")
+
+
+def alive(pid: int) -> bool:
+    """Running and not a zombie."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+def pids(run_dir: Path) -> dict[str, int]:
+    return json.loads((run_dir / "processes.json").read_text())
+
+
+@pytest.fixture
+def reap():
+    """Whatever a test started is stopped by PID at the end, pass or fail."""
+    started: list[subprocess.Popen] = []
+    yield started
+    for proc in started:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def trajectory_hash(run_dir: Path) -> str:
+    for line in (run_dir / "summary.txt").read_text().splitlines():
+        if "trajectory_hash" in line:
+            return line.split()[-1]
+    raise AssertionError("no trajectory_hash in summary.txt")
+
+
+__all__ = ["ROOT", "alive", "holostep", "pids", "start_holostep", "trajectory_hash", "wait_for_line", "os"]

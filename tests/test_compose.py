@@ -1,0 +1,77 @@
+"""Compose files and --set: every user mistake is one line naming the file and the field, exit 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from stack.compose import ComposeError, load
+from tests.conftest import holostep
+
+TOY = "tests/compose/toy.yaml"
+
+
+def _write(tmp_path, text: str):
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_missing_file_is_one_line_exit_2():
+    res = holostep("up", "compose/missing.yaml")
+    assert res.returncode == 2
+    assert res.stderr.strip().count("\n") == 0 and "compose/missing.yaml" in res.stderr
+    assert "Traceback" not in res.stderr + res.stdout
+
+
+def test_unknown_field_is_one_line_exit_2(tmp_path):
+    path = _write(tmp_path, Path(TOY).read_text() + "colour: blue\n")
+    res = holostep("up", str(path))
+    assert res.returncode == 2
+    line = res.stderr.strip()
+    assert "\n" not in line and "colour" in line and "unknown field" in line and str(path) in line
+    assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("name: x\nservices: {a: {module: tests.toy_nodes, replicas: 0}}\n", "services.a.replicas"),
+        ("name: x\nservices: {a: {module: no.such.module}}\n", "cannot import"),
+        ("name: x\nmode: fast\nservices: {plant: {module: tests.toy_nodes}}\n", "mode"),
+        (
+            "name: x\nservices: {plant: {module: tests.toy_nodes, settings: {tick: 3}}}\n",
+            "services.plant.settings.tick",
+        ),
+        ("name: [\n", "not valid YAML"),
+        ("- 1\n", "mapping"),
+        ("name: x\nservices: {}\n", "services"),
+    ],
+)
+def test_bad_files_name_the_field(tmp_path, text, needle):
+    with pytest.raises(ComposeError) as err:
+        load(_write(tmp_path, text))
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_set_addresses_sections_and_service_settings():
+    c = load(TOY, ["plant.ticks=50", "rates.control_hz=250", "seed=7", "agent.replicas=3"])
+    assert c.services["plant"].settings["ticks"] == 50
+    assert c.rates.control_hz == 250 and c.seed == 7 and c.services["agent"].replicas == 3
+
+
+def test_set_values_are_yaml():
+    c = load(TOY, ["scene.weights=[0.2, 0.1, 0.3]", "scene.direction=backward"])
+    assert c.scene == {"weights": [0.2, 0.1, 0.3], "direction": "backward"}
+
+
+def test_service_settings_are_validated_by_the_service():
+    with pytest.raises(ComposeError, match="services.plant.settings.extra"):
+        load(TOY, ["plant.extra=1"])
+
+
+@pytest.mark.parametrize("bad", ["nokey", "=3", "nosection.x=1", "rates.control_hz=-5"])
+def test_bad_set_is_a_compose_error(bad):
+    with pytest.raises(ComposeError):
+        load(TOY, [bad])

@@ -1,0 +1,117 @@
+"""Schemas: the exported JSON Schema files are current, every type round-trips, bad payloads are refused."""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Any, Literal
+
+import annotated_types
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from schemas.codec import SchemaError, decode, encode, encoding_of, type_of_encoding
+from schemas.export import JSON_DIR, rendered
+from schemas.messages import ALL_TYPES, WheelCommand, WheelState
+
+FINITE = st.floats(allow_nan=False, allow_infinity=False, width=64)
+JSON_SCALAR = st.one_of(st.none(), st.booleans(), st.integers(-(2**53), 2**53), FINITE, st.text(max_size=8))
+
+
+def _numbers(info, base):
+    lo = hi = None
+    for m in info.metadata:
+        if isinstance(m, annotated_types.Ge):
+            lo = m.ge
+        elif isinstance(m, annotated_types.Le):
+            hi = m.le
+        elif isinstance(m, annotated_types.Gt):
+            lo = m.gt
+    if base is int:
+        return st.integers(lo if lo is not None else -(2**31), hi if hi is not None else 2**31)
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False, width=64).filter(
+        lambda x: not any(isinstance(m, annotated_types.Gt) and x <= m.gt for m in info.metadata)
+    )
+
+
+def _strategy(ann: Any, info=None):
+    origin = typing.get_origin(ann)
+    args = typing.get_args(ann)
+    if origin in (typing.Union, types.UnionType):
+        return st.one_of(*[_strategy(a, info) for a in args])
+    if ann is type(None):
+        return st.none()
+    if origin is Literal:
+        return st.sampled_from(args)
+    if origin is list:
+        return st.lists(_strategy(args[0]), max_size=8)
+    if origin is dict:
+        return st.dictionaries(st.text(max_size=6), JSON_SCALAR, max_size=4)
+    if ann is bool:
+        return st.booleans()
+    if ann in (int, float):
+        return _numbers(info, ann) if info is not None else (st.integers(-(2**31), 2**31) if ann is int else FINITE)
+    if ann is str:
+        return st.text(max_size=20)
+    raise TypeError(f"no strategy for {ann!r}")
+
+
+def messages(cls):
+    return st.builds(cls, **{name: _strategy(f.annotation, f) for name, f in cls.model_fields.items()})
+
+
+def test_exported_json_schemas_are_in_sync():
+    want = rendered()
+    have = {p.name: p.read_text() for p in JSON_DIR.glob("*.json")}
+    assert have == want, "schemas/json is stale: run `holostep schemas export schemas/json`"
+
+
+@pytest.mark.parametrize("cls", ALL_TYPES, ids=lambda c: c.TYPE)
+def test_round_trip(cls):
+    @settings(max_examples=60, deadline=None)
+    @given(messages(cls))
+    def check(msg):
+        payload, encoding = encode(msg)
+        assert decode(payload, encoding, cls) == msg
+        assert type_of_encoding(encoding) is cls
+
+    check()
+
+
+def test_encoding_names_type_and_version():
+    assert str(encoding_of(WheelState)) == "application/json;holostep.WheelState/1"
+
+
+@pytest.mark.parametrize(
+    "payload, encoding",
+    [
+        (b"{not json", "application/json;holostep.WheelState/1"),
+        (b'{"tick": 1}', "application/json;holostep.WheelState/1"),
+        (b'{"tick":1,"t":0,"wheel":0,"angle":NaN,"omega":0,"load":0}', "application/json;holostep.WheelState/1"),
+        (b'{"tick":-1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "application/json;holostep.WheelState/1"),
+        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0,"x":1}', "application/json;holostep.WheelState/1"),
+        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "application/json;holostep.WheelState/2"),
+        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "application/json;holostep.WheelCommand/1"),
+        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "text/plain"),
+    ],
+    ids=[
+        "bad-json",
+        "missing-fields",
+        "nan",
+        "negative-tick",
+        "unknown-field",
+        "wrong-version",
+        "wrong-type",
+        "no-schema",
+    ],
+)
+def test_bad_payloads_raise_one_error_type(payload, encoding):
+    with pytest.raises(SchemaError):
+        decode(payload, encoding, WheelState)
+
+
+def test_unknown_encoding_is_refused():
+    with pytest.raises(SchemaError):
+        type_of_encoding("application/json;holostep.Nope/1")
+    assert type_of_encoding(encoding_of(WheelCommand)) is WheelCommand
