@@ -67,6 +67,7 @@ class BodyState(Ticked):
     pose: Vec | None = Field(None, description="ground truth x, y, z (m), qx, qy, qz, qw")
     twist: Vec | None = Field(None, description="ground truth vx, vy, vz (m/s), wx, wy, wz (rad/s), world frame")
     link_poses: list[Vec] | None = Field(None, description="ground truth pose of every multibody link")
+    link_names: list[str] | None = Field(None, description="names for link_poses; sent on tick 0 only")
     contact_forces: Vec | None = Field(None, description="per-wheel contact normal force, N")
     slip_ratio: Vec | None = Field(None, description="per-wheel true slip ratio, the paper's eq. (6)")
 

@@ -90,6 +90,30 @@ def cmd_estop(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_inspect(args: argparse.Namespace) -> int:
+    import json
+    import shutil
+    import subprocess
+
+    from services.recorder import inspect
+
+    path = Path(args.file)
+    try:
+        rec = inspect.read(path)
+    except inspect.RecordingError as exc:
+        print(f"holostep: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    result = inspect.summarise(rec)
+    print(json.dumps(result, indent=2, sort_keys=True) if args.json else inspect.table(result))
+    if args.plot:
+        for png in inspect.plot(rec, result, Path(args.plot)):
+            print(f"wrote {png}", file=sys.stderr)
+    if args.view:
+        viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+        subprocess.Popen([viewer, str(path)], start_new_session=True)
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="holostep", description="Distributed stack for a 7-wheel step-climbing vehicle.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -118,6 +142,13 @@ def parser() -> argparse.ArgumentParser:
     exp = ssub.add_parser("export", help="write one JSON Schema file per message type")
     exp.add_argument("dir")
     exp.set_defaults(func=cmd_schemas_export)
+
+    insp = sub.add_parser("inspect", help="summarise a recording (.rrd): slip, c, gaps, faults, hash")
+    insp.add_argument("file", help="a run's recording.rrd")
+    insp.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    insp.add_argument("--plot", metavar="DIR", help="write PNG figures like the paper's Fig. 3 and 4")
+    insp.add_argument("--view", action="store_true", help="open the recording in the Rerun viewer")
+    insp.set_defaults(func=cmd_inspect)
 
     estop = sub.add_parser("estop", help="send an e-stop to a running robot")
     estop.add_argument("--robot", required=True, help="robot name (the namespace holostep/<robot>)")

@@ -70,6 +70,7 @@ class Node:
     inputs: list[Input]
     outputs: list[Output]
     watch: str | None = None  # a pattern of keys to observe as they come (the recorder)
+    watches_liveliness: bool = False  # get on_liveliness for every node of the run
 
     def __init__(self, ctx: NodeContext) -> None:
         self.ctx = ctx
@@ -86,6 +87,9 @@ class Node:
 
     def on_message(self, key: str, msg: Message, seq: int | None) -> None:
         """Called for every message on `watch` keys, with the publisher's per-key sequence number."""
+
+    def on_liveliness(self, node_id: str, alive: bool) -> None:
+        """A node's liveliness token appeared or vanished (crash, hang past the lease, shutdown)."""
 
     def close(self) -> None:
         """Release resources; called once on shutdown, in lockstep after the last step."""

@@ -71,6 +71,7 @@ class NodeRunner:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._events: queue.Queue[Event | None] = queue.Queue()
         self._entities: list[Any] = []
+        self._watch_lock = threading.Lock()
         self._out_keys = {out.name: keys.template(out.key, node.ctx.index) for out in node.outputs}
         node.emit = self.emit
 
@@ -86,6 +87,9 @@ class NodeRunner:
         self._entities.append(
             self.session.declare_subscriber(keys.absolute(self.robot, keys.RUN_START), self._on_start)
         )
+        if self.node.watches_liveliness:
+            tokens = keys.absolute(self.robot, f"{keys.NODE_TOKENS}/**")
+            self._entities.append(self.session.liveliness().declare_subscriber(tokens, self._on_token))
         self._event_thread = threading.Thread(target=self._send_events, name="events", daemon=True)
         self._event_thread.start()
         token_key = keys.absolute(self.robot, f"{keys.NODE_TOKENS}/{self.node_id}")
@@ -116,7 +120,14 @@ class NodeRunner:
             return
         att = sample.attachment
         seq = SEQ.unpack(att.to_bytes())[0] if att is not None and len(att.to_bytes()) == SEQ.size else None
-        self.node.on_message(keys.relative(self.robot, key), msg, seq)
+        with self._watch_lock:  # Zenoh may call back from several threads; observers need not be thread-safe
+            self.node.on_message(keys.relative(self.robot, key), msg, seq)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        node_id = str(sample.key_expr).rsplit("/", 1)[-1]
+        if node_id != self.node_id and not self.stop.is_set():
+            with self.cond:
+                self.node.on_liveliness(node_id, sample.kind == zenoh.SampleKind.PUT)
 
     def _on_start(self, sample: zenoh.Sample) -> None:
         try:
@@ -169,6 +180,9 @@ class NodeRunner:
 
     # ---- the loop -----------------------------------------------------------------------
     def run(self) -> None:
+        if not self.node.inputs and not self.node.outputs:
+            self.stop.wait()  # an observer (the recorder) has no ticks of its own
+            return
         self._wait_start()
         if self.mode == "lockstep":
             self._run_lockstep()

@@ -45,9 +45,7 @@ class ToyPlant(Node):
             return {}
         t = tick * self.dt
         return {
-            "state": [
-                WheelState(tick=tick, t=t, wheel=i, angle=x, omega=x, load=0.0) for i, x in enumerate(self.x)
-            ]
+            "state": [WheelState(tick=tick, t=t, wheel=i, angle=x, omega=x, load=0.0) for i, x in enumerate(self.x)]
         }
 
 
@@ -82,9 +80,7 @@ class ToyMixer(Node):
         c = 0.5 + 0.5 / (1.0 + sum(abs(v) for v in u) / len(u))
         n = len(u)
         return {
-            "gain": SlipEstimate(
-                tick=tick, method="toy", e=u, cond1=[False] * n, cond2=[False] * n, c_i=[c] * n, c=c
-            )
+            "gain": SlipEstimate(tick=tick, method="toy", e=u, cond1=[False] * n, cond2=[False] * n, c_i=[c] * n, c=c)
         }
 
 

@@ -1,0 +1,78 @@
+"""One drive agent per wheel: the PI loop of services.drive.controller wired to that wheel's keys."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.messages import SlipEstimate, WheelCommand, WheelReference, WheelReport, WheelState
+from services.drive.controller import ControllerSettings, WheelController
+from services.vehicle import load_vehicle
+from stack.node import Input, Node, NodeContext, Output
+
+
+class Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    kp: float = Field(10.0, ge=0, description="N m per m/s of rim speed error")
+    ki: float = Field(100.0, ge=0, description="N m per m of integrated rim speed error")
+    torque_limit: float | None = Field(None, gt=0, description="N m; default: the vehicle's motor limit")
+    max_age_periods: float = Field(3.0, gt=0, description="realtime deadman: state/reference age, control periods")
+
+
+class DriveAgent(Node):
+    def __init__(self, ctx: NodeContext) -> None:
+        super().__init__(ctx)
+        s: Settings = ctx.settings
+        vehicle = load_vehicle(ctx.compose.vehicle)
+        self.wheel = ctx.index
+        self.radius = vehicle.wheels[self.wheel].radius
+        dt = 1.0 / ctx.compose.rates.control_hz
+        limit = s.torque_limit if s.torque_limit is not None else vehicle.motor.torque_limit
+        self.controller = WheelController(ControllerSettings(kp=s.kp, ki=s.ki, torque_limit=limit), dt)
+        age = s.max_age_periods * dt
+        self.inputs = [
+            Input("state", WheelState, "wheel/{i}/state", trigger=True, max_age=age),
+            Input("ref", WheelReference, "wheel/{i}/ref", delay=1, max_age=age),
+            Input("estimate", SlipEstimate, "slip/estimate", delay=1, max_age=age),
+        ]
+        self.outputs = [
+            Output("command", WheelCommand, "wheel/{i}/command"),
+            Output("report", WheelReport, "wheel/{i}/report"),
+        ]
+
+    def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
+        state: WheelState | None = inputs["state"]
+        ref: WheelReference | None = inputs["ref"]
+        if state is None or (ref is None and tick > 0):
+            return self._zero(tick, state)  # deadman: stale inputs in realtime
+        v = self.radius * state.omega
+        v_ref = ref.v_ref if ref is not None else 0.0
+        out = self.controller.step(v_ref, v, self._factor(inputs["estimate"]))
+        return {
+            "command": WheelCommand(tick=tick, wheel=self.wheel, torque=out.tau_out),
+            "report": WheelReport(tick=tick, wheel=self.wheel, v_ref=v_ref, v=v, tau=out.tau, tau_out=out.tau_out),
+        }
+
+    def _factor(self, est: SlipEstimate | None) -> float:
+        """The estimator's c (eq. 5); a per-wheel method may send its own factor per wheel."""
+        if est is None:
+            return 1.0
+        if est.scale is not None and self.wheel < len(est.scale):
+            return est.scale[self.wheel]
+        return est.c
+
+    def _zero(self, tick: int, state: WheelState | None) -> dict[str, Any]:
+        self.controller.reset()
+        v = self.radius * state.omega if state is not None else 0.0
+        return {
+            "command": WheelCommand(tick=tick, wheel=self.wheel, torque=0.0),
+            "report": WheelReport(tick=tick, wheel=self.wheel, v_ref=0.0, v=v, tau=0.0, tau_out=0.0),
+        }
+
+    def on_fault(self, tick: int, reason: str) -> dict[str, Any]:
+        return self._zero(tick, None)
+
+
+def build(ctx: NodeContext) -> Node:
+    return DriveAgent(ctx)

@@ -1,0 +1,48 @@
+"""The central slip estimator: every wheel's report of a tick in, one factor c out."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import ConfigDict
+
+from schemas.messages import SlipEstimate, WheelReport
+from services.estimator.core import EstimatorSettings, SlipEstimator
+from services.vehicle import load_vehicle
+from stack.node import Input, Node, NodeContext, Output
+
+
+class Settings(EstimatorSettings):
+    """The core's settings, plus `preset: literal` for the paper's equations with no conditioning."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    preset: Literal["conditioned", "literal"] = "conditioned"
+
+    def core(self) -> EstimatorSettings:
+        fields = self.model_dump(exclude={"preset"})
+        if self.preset == "literal":
+            return EstimatorSettings.literal(method=self.method, sign=self.sign)
+        return EstimatorSettings(**fields)
+
+
+class EstimatorNode(Node):
+    def __init__(self, ctx: NodeContext) -> None:
+        super().__init__(ctx)
+        n = len(load_vehicle(ctx.compose.vehicle).wheels)
+        self.settings = ctx.settings.core()
+        self.core = SlipEstimator(self.settings, n, 1.0 / ctx.compose.rates.control_hz)
+        self.inputs = [Input("reports", WheelReport, "wheel/*/report", count=n, trigger=True)]
+        self.outputs = [Output("estimate", SlipEstimate, "slip/estimate")]
+
+    def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
+        reports: list[WheelReport] = inputs["reports"]
+        est = self.core.step([r.v_ref for r in reports], [r.v for r in reports], [r.tau for r in reports])
+        return {
+            "estimate": SlipEstimate(
+                tick=tick, method=self.settings.method, e=est.e, cond1=est.cond1, cond2=est.cond2, c_i=est.c_i, c=est.c
+            )
+        }
+
+
+def build(ctx: NodeContext) -> Node:
+    return EstimatorNode(ctx)

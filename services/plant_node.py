@@ -1,0 +1,68 @@
+"""The plant as a node: any `Plant` (sim or hardware bridge) behind the same keys.
+
+lockstep: tick k applies the commands of tick k-1 for one control period, then
+publishes the state of tick k. realtime: each period it writes the newest commands;
+a wheel whose command is older than `command_max_age` gets zero torque (deadman).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from schemas.messages import BodyState, WheelCommand, WheelState
+from services.plant import Plant
+from stack.node import Input, Node, NodeContext, Output
+
+
+class PlantNode(Node):
+    def __init__(self, ctx: NodeContext, plant: Plant, n_wheels: int, command_max_age: float) -> None:
+        super().__init__(ctx)
+        self.plant = plant
+        self.n = n_wheels
+        self.inputs = [
+            Input("commands", WheelCommand, "wheel/*/command", delay=1, count=n_wheels, max_age=command_max_age)
+        ]
+        self.outputs = [
+            Output("state", WheelState, "wheel/{wheel}/state"),
+            Output("body", BodyState, "body/state"),
+        ]
+        plant.configure()
+        plant.activate()
+
+    def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
+        if tick > 0:
+            self.plant.write(self._torques(inputs["commands"]))
+        sample = self.plant.read()
+        for fault in sample.faults:
+            self.emit("plant.fault", fault, level="error", tick=tick)
+        b = sample.body
+        return {
+            "state": [
+                WheelState(tick=tick, t=sample.t, wheel=i, angle=w.angle, omega=w.omega, load=w.load)
+                for i, w in enumerate(sample.wheels)
+            ],
+            "body": BodyState(
+                tick=tick,
+                t=sample.t,
+                link_angles=b.link_angles,
+                pitch=b.pitch,
+                roll=b.roll,
+                pose=b.pose,
+                twist=b.twist,
+                link_poses=b.link_poses,
+                link_names=getattr(self.plant, "link_names", None) if tick == 0 else None,
+                contact_forces=b.contact_forces,
+                slip_ratio=b.slip_ratio,
+            ),
+        }
+
+    def _torques(self, commands: list[WheelCommand]) -> list[float]:
+        """Zero for a wheel with no fresh command: the deadman lives in the plant, the last hop."""
+        torques = [0.0] * self.n
+        for cmd in commands:
+            if 0 <= cmd.wheel < self.n:
+                torques[cmd.wheel] = cmd.torque
+        return torques
+
+    def close(self) -> None:
+        self.plant.deactivate()

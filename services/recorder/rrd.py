@@ -1,0 +1,163 @@
+"""Messages to Rerun archetypes, one `.rrd` per run, with a default layout saved in it.
+
+Time series are buffered and sent with `send_columns` in batches: one log call per
+scalar per tick would cost more CPU than the whole control loop.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from services.vehicle import Vehicle
+
+FLUSH_ROWS = 400
+TRACK_EVERY_S = 0.3  # the paper's Fig. 4: a body point every 0.3 s
+
+
+def blueprint(n_wheels: int) -> rrb.Blueprint:
+    def series(name: str, leaf: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(name=name, origin="/", contents=[f"/wheels/{i}/{leaf}" for i in range(n_wheels)])
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(name="vehicle", origin="/world"),
+                rrb.TextLogView(name="events", origin="/events"),
+                row_shares=[3, 1],
+            ),
+            rrb.Vertical(
+                series("slip ratio (eq. 6)", "slip"),
+                rrb.TimeSeriesView(
+                    name="v_ref vs v",
+                    origin="/",
+                    contents=[f"/wheels/{i}/{k}" for i in range(n_wheels) for k in ("v_ref", "v")],
+                ),
+                rrb.TimeSeriesView(
+                    name="load tau and tau_out",
+                    origin="/",
+                    contents=[f"/wheels/{i}/{k}" for i in range(n_wheels) for k in ("tau", "tau_out")],
+                ),
+                rrb.TimeSeriesView(name="estimator: c and flags", origin="/estimator"),
+            ),
+            column_shares=[1, 1],
+        ),
+        collapse_panels=True,
+    )
+
+
+class Series:
+    """Rows of one scalar entity waiting for the next send_columns."""
+
+    def __init__(self) -> None:
+        self.ticks: list[int] = []
+        self.times: list[float] = []
+        self.values: list[float] = []
+
+
+class RrdWriter:
+    def __init__(self, path: Path, run: str, vehicle: Vehicle, scene: dict) -> None:
+        self.vehicle = vehicle
+        self.rec = rr.RecordingStream("holostep", recording_id=run)
+        self.rec.save(path, default_blueprint=blueprint(len(vehicle.wheels)))
+        self.series: dict[str, Series] = {}
+        self.rows = 0
+        self.track: list[list[float]] = []
+        self.next_track_t = 0.0
+        self._static_world(scene)
+
+    # ---- static geometry -------------------------------------------------------------
+    def _static_world(self, scene: dict) -> None:
+        rec = self.rec
+        if scene.get("kind") == "step":
+            h = float(scene.get("step_height", 0.125))
+            d = float(scene.get("step_distance", 0.6))
+            sign = -1.0 if scene.get("direction") == "backward" else 1.0
+            depth = 3.0
+            rec.log(
+                "world/step",
+                rr.Boxes3D(centers=[[sign * (d + depth / 2), 0.0, h / 2]], half_sizes=[[depth / 2, 2.0, h / 2]],
+                           colors=[[150, 150, 150]], fill_mode="solid"),
+                static=True,
+            )
+        rec.log("world/floor", rr.Boxes3D(centers=[[0, 0, -0.005]], half_sizes=[[4, 2, 0.005]],
+                                          colors=[[90, 90, 90]]), static=True)
+
+    def link_geometry(self, names: list[str]) -> None:
+        """Shapes in each multibody link's own frame, drawn once; poses then move them."""
+        v, rec = self.vehicle, self.rec
+        wheels = {w.name: w for w in v.wheels}
+        links = {lk.name: lk for lk in v.links}
+        for j, name in enumerate(names):
+            path = f"world/vehicle/{j}_{name}"
+            if name == "body":
+                half = [s / 2 for s in v.body.size]
+                rec.log(path, rr.Boxes3D(half_sizes=[half], colors=[[60, 120, 200]], fill_mode="solid"), static=True)
+            elif name in wheels:
+                w = wheels[name]
+                rec.log(path, rr.Cylinders3D(lengths=[w.width], radii=[w.radius], colors=[[30, 30, 30]]), static=True)
+            elif name in links:
+                lk = links[name]
+                tip = [lk.length * a for a in lk.arm]
+                rec.log(path, rr.LineStrips3D([[[0, 0, 0], tip]], radii=[0.008], colors=[[220, 150, 40]]), static=True)
+
+    # ---- per tick ----------------------------------------------------------------------
+    def _time(self, tick: int, t: float) -> None:
+        self.rec.set_time("tick", sequence=tick)
+        self.rec.set_time("sim_time", duration=t)
+
+    def scalar(self, entity: str, tick: int, t: float, value: float) -> None:
+        s = self.series.get(entity)
+        if s is None:
+            s = self.series[entity] = Series()
+        s.ticks.append(tick)
+        s.times.append(t)
+        s.values.append(value)
+        self.rows += 1
+        if self.rows >= FLUSH_ROWS * 40:
+            self.flush()
+
+    def poses(self, names: list[str], tick: int, t: float, poses: list[list[float]]) -> None:
+        self._time(tick, t)
+        for j, (name, p) in enumerate(zip(names, poses, strict=False)):
+            self.rec.log(
+                f"world/vehicle/{j}_{name}",
+                rr.Transform3D(translation=p[:3], quaternion=rr.Quaternion(xyzw=p[3:7])),
+            )
+        if t + 1e-9 >= self.next_track_t:
+            self.track.append(list(poses[0][:3]))
+            self.next_track_t += TRACK_EVERY_S
+            self.rec.log("world/track", rr.Points3D(self.track, radii=[0.01], colors=[[220, 40, 40]]))
+
+    def text(self, tick: int | None, t: float | None, entity: str, text: str, level: str) -> None:
+        if tick is not None:
+            self._time(tick, t or 0.0)
+        self.rec.log(entity, rr.TextLog(text, level=level.upper() if level != "critical" else "CRITICAL"))
+
+    def static_text(self, entity: str, text: str, media_type: str = "text/markdown") -> None:
+        self.rec.log(entity, rr.TextDocument(text, media_type=media_type), static=True)
+
+    def flush(self) -> None:
+        for entity, s in self.series.items():
+            if not s.ticks:
+                continue
+            self.rec.send_columns(
+                entity,
+                indexes=[
+                    rr.TimeColumn("tick", sequence=np.asarray(s.ticks, dtype=np.int64)),
+                    rr.TimeColumn("sim_time", duration=np.asarray(s.times, dtype=np.float64)),
+                ],
+                columns=rr.Scalars.columns(scalars=np.asarray(s.values, dtype=np.float64)),
+            )
+            s.ticks.clear()
+            s.times.clear()
+            s.values.clear()
+        self.rows = 0
+
+    def close(self) -> None:
+        self.flush()
+        self.rec.flush()
+        self.rec.disconnect()

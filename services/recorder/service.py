@@ -1,0 +1,168 @@
+"""The recorder: every message under the run's namespace into `<run-dir>/recording.rrd`.
+
+It also keeps the run's summary (services.recorder.summary) and writes it on close,
+so the launcher can print it and `holostep inspect` can check it against the file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.base import Message
+from schemas.messages import (
+    BodyState,
+    EStop,
+    Event,
+    RunInfo,
+    SlipEstimate,
+    SupervisorStatus,
+    WheelReport,
+    WheelState,
+)
+from services.recorder.rrd import RrdWriter
+from services.recorder.summary import RunSummary, dumps, render
+from services.vehicle import load_vehicle
+from stack.node import Node, NodeContext
+
+RECORDING = "recording.rrd"
+
+
+class Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    file: str = Field(RECORDING, description="recording file name inside the run dir")
+
+
+class Recorder(Node):
+    watch = "**"
+
+    def __init__(self, ctx: NodeContext) -> None:
+        super().__init__(ctx)
+        vehicle = load_vehicle(ctx.compose.vehicle)
+        self.n = len(vehicle.wheels)
+        self.dt = 1.0 / ctx.compose.rates.control_hz
+        self.summary = RunSummary(self.n, [w.name for w in vehicle.wheels])
+        self.writer = RrdWriter(ctx.run_dir / ctx.settings.file, ctx.run_dir.name, vehicle, ctx.compose.scene)
+        self.link_names: list[str] | None = None
+        self.counts: dict[str, int] = {}
+        self.next_seq: dict[str, int] = {}
+        self.gaps: dict[str, int] = {}
+        self.phase: str | None = None
+        self.closed = False
+
+    def on_message(self, key: str, msg: Message, seq: int | None) -> None:
+        if self.closed:
+            return
+        self.counts[key] = self.counts.get(key, 0) + 1
+        self._sequence(key, seq)
+        handler = self._handlers.get(type(msg))
+        if handler is not None:
+            handler(self, key, msg)
+
+    def _sequence(self, key: str, seq: int | None) -> None:
+        if seq is None:
+            return
+        want = self.next_seq.get(key, 0)
+        if seq > want:
+            self.gaps[key] = self.gaps.get(key, 0) + seq - want
+            self.writer.text(None, None, "events", f"gap on {key}: {seq - want} message(s) lost", "warning")
+        self.next_seq[key] = seq + 1  # a restarted publisher starts again at 0: not a gap
+
+    # ---- per type ----------------------------------------------------------------------
+    def _wheel_state(self, key: str, m: WheelState) -> None:
+        self.summary.wheel_state(m.tick, m.wheel, m.angle, m.omega, m.load)
+        w = self.writer
+        for leaf, value in (("angle", m.angle), ("omega", m.omega), ("load", m.load)):
+            w.scalar(f"wheels/{m.wheel}/{leaf}", m.tick, m.t, value)
+
+    def _report(self, key: str, m: WheelReport) -> None:
+        t = m.tick * self.dt
+        for leaf in ("v_ref", "v", "tau", "tau_out"):
+            self.writer.scalar(f"wheels/{m.wheel}/{leaf}", m.tick, t, getattr(m, leaf))
+
+    def _estimate(self, key: str, m: SlipEstimate) -> None:
+        self.summary.estimate(m.tick, m.c)
+        t = m.tick * self.dt
+        self.writer.scalar("estimator/c", m.tick, t, m.c)
+        for i, flagged in enumerate(m.cond2):
+            self.writer.scalar(f"estimator/slipping/{i}", m.tick, t, float(flagged))
+
+    def _body(self, key: str, m: BodyState) -> None:
+        self.summary.body(m.tick, m.t, m.slip_ratio)
+        w = self.writer
+        if m.link_names is not None and self.link_names is None:
+            self.link_names = m.link_names
+            w.link_geometry(m.link_names)
+        for i, s in enumerate(m.slip_ratio or []):
+            w.scalar(f"wheels/{i}/slip", m.tick, m.t, s)
+        for i, f in enumerate(m.contact_forces or []):
+            w.scalar(f"wheels/{i}/normal_force", m.tick, m.t, f)
+        for j, a in enumerate(m.link_angles or []):
+            w.scalar(f"body/link_angle/{j}", m.tick, m.t, a)
+        if m.pose is not None:
+            for leaf, value in zip(("x", "y", "z"), m.pose[:3], strict=True):
+                w.scalar(f"body/{leaf}", m.tick, m.t, value)
+            if m.twist is not None:
+                for leaf, value in zip(("vx", "vy", "wz"), heading_twist(m.pose, m.twist), strict=True):
+                    w.scalar(f"body/{leaf}", m.tick, m.t, value)
+        w.scalar("body/pitch", m.tick, m.t, m.pitch)
+        w.scalar("body/roll", m.tick, m.t, m.roll)
+        if m.link_poses is not None and self.link_names is not None:
+            w.poses(self.link_names, m.tick, m.t, m.link_poses)
+
+    def _status(self, key: str, m: SupervisorStatus) -> None:
+        if m.phase != self.phase:
+            self.phase = m.phase
+            text = f"supervisor: {m.phase}" + (f" ({m.fault})" if m.fault else "")
+            self.writer.text(m.tick, m.t, "events", text, "info" if m.phase != "fault" else "error")
+
+    def _event(self, key: str, m: Event) -> None:
+        self.summary.event(m.kind, m.level, m.source, m.text, m.tick, m.data)
+        t = m.tick * self.dt if m.tick is not None else None
+        self.writer.text(m.tick, t, "events", f"{m.source}: {m.kind} {m.text}".rstrip(), m.level)
+        if m.kind == "run.finished" and m.tick is not None:
+            self.writer.static_text("run/finished", json.dumps({"tick": m.tick, **m.data}), "application/json")
+
+    def _other(self, key: str, m: Message) -> None:
+        self.writer.text(None, None, "events", f"{key}: {m.model_dump_json()}", "info")
+
+    _handlers: dict[type, Any] = {
+        WheelState: _wheel_state,
+        WheelReport: _report,
+        SlipEstimate: _estimate,
+        BodyState: _body,
+        SupervisorStatus: _status,
+        Event: _event,
+        EStop: _other,
+        RunInfo: _other,
+    }
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        result = self.summary.result()
+        result["messages"] = dict(sorted(self.counts.items()))
+        result["gaps"] = sum(self.gaps.values())
+        result["gaps_per_key"] = dict(sorted(self.gaps.items()))
+        self.writer.static_text("summary", dumps(result), "application/json")
+        self.writer.close()
+        run_dir = self.ctx.run_dir
+        (run_dir / "summary.json").write_text(dumps(result) + "\n")
+        (run_dir / "summary.txt").write_text(render(result) + f"\ngaps: {result['gaps']}\n")
+
+
+def heading_twist(pose: list[float], twist: list[float]) -> tuple[float, float, float]:
+    """World twist as the body sees it (x forward, y left), to compare with the commanded twist."""
+    qx, qy, qz, qw = pose[3:7]
+    yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    c, s = math.cos(yaw), math.sin(yaw)
+    vx, vy = twist[0], twist[1]
+    return c * vx + s * vy, -s * vx + c * vy, twist[5]
+
+
+def build(ctx: NodeContext) -> Node:
+    return Recorder(ctx)

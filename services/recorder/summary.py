@@ -1,0 +1,122 @@
+"""A run's summary from its messages: climbed or not, slip per wheel (eq. 6), c, and a trajectory hash.
+
+Pure, so the recorder, the in-process run and `holostep inspect` (reading the `.rrd`
+back) compute it the same way. The hash is taken per wheel in tick order, so it does
+not depend on how messages of different keys interleaved on the way.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+
+def wheel_line(tick: int, angle: float, omega: float, load: float) -> bytes:
+    return f"{tick}:{angle!r}:{omega!r}:{load!r};".encode()
+
+
+def combine(per_wheel: list[str]) -> str:
+    return hashlib.sha256("".join(per_wheel).encode()).hexdigest()[:16]
+
+
+@dataclass
+class RunSummary:
+    """Kept per tick and cut at the tick the run finished on: a distributed run's nodes take a
+    tick or two to stall after the finish, the in-process run none, and both must agree."""
+
+    n_wheels: int
+    wheel_names: list[str] = field(default_factory=list)
+    wheel_rows: list[dict[int, bytes]] = field(default_factory=list)
+    slip_rows: dict[int, tuple[float, list[float]]] = field(default_factory=dict)
+    c_rows: dict[int, float] = field(default_factory=dict)
+    finished: dict[str, Any] | None = None
+    finished_tick: int | None = None
+    faults: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.wheel_rows = [{} for _ in range(self.n_wheels)]
+        if not self.wheel_names:
+            self.wheel_names = [str(i) for i in range(self.n_wheels)]
+
+    def wheel_state(self, tick: int, wheel: int, angle: float, omega: float, load: float) -> None:
+        if 0 <= wheel < self.n_wheels:
+            self.wheel_rows[wheel][tick] = wheel_line(tick, angle, omega, load)
+
+    def body(self, tick: int, t: float, slip_ratio: list[float] | None) -> None:
+        if slip_ratio is not None:
+            self.slip_rows[tick] = (t, list(slip_ratio))
+
+    def estimate(self, tick: int, c: float) -> None:
+        self.c_rows[tick] = c
+
+    def event(self, kind: str, level: str, source: str, text: str, tick: int | None, data: dict[str, Any]) -> None:
+        if kind == "run.finished" and self.finished is None:
+            self.finished = dict(data)
+            self.finished_tick = tick
+        if level in ("error", "critical"):
+            self.faults.append(f"{source}: {kind} {text}".rstrip())
+
+    def _kept(self, tick: int) -> bool:
+        return self.finished_tick is None or tick <= self.finished_tick
+
+    def result(self) -> dict[str, Any]:
+        fin = self.finished or {}
+        ticks = sorted(t for t in self.slip_rows if self._kept(t))
+        peaks = [0.0] * self.n_wheels
+        sums = [0.0] * self.n_wheels
+        for tick in ticks:
+            for i, s in enumerate(self.slip_rows[tick][1][: self.n_wheels]):
+                peaks[i] = max(peaks[i], s)
+                sums[i] += s
+        n = len(ticks)
+        cs = [self.c_rows[t] for t in sorted(self.c_rows) if self._kept(t)]
+        hashes = []
+        for rows in self.wheel_rows:
+            h = hashlib.sha256()
+            for tick in sorted(rows):
+                if self._kept(tick):
+                    h.update(rows[tick])
+            hashes.append(h.hexdigest())
+        return {
+            "climbed": bool(fin.get("climbed", False)),
+            "ok": bool(fin.get("ok", False)),
+            "finished": self.finished is not None,
+            "duration_s": self.slip_rows[ticks[-1]][0] if ticks else 0.0,
+            "ticks": n,
+            "faults": list(self.faults),
+            "wheels": [
+                {"name": name, "peak_slip": peaks[i], "mean_slip": sums[i] / n if n else 0.0}
+                for i, name in enumerate(self.wheel_names)
+            ],
+            "c": {
+                "min": min(cs) if cs else None,
+                "mean": sum(cs) / len(cs) if cs else None,
+                "fraction_below_1": sum(c < 1.0 for c in cs) / len(cs) if cs else None,
+            },
+            "trajectory_hash": combine(hashes),
+        }
+
+
+def render(result: dict[str, Any]) -> str:
+    """The table a person reads at the end of a run."""
+    c = result["c"]
+    lines = [
+        f"climbed: {'yes' if result['climbed'] else 'no'}   finished: {'yes' if result['finished'] else 'no'}"
+        f"   time: {result['duration_s']:.3f} s   ticks: {result['ticks']}",
+        f"{'wheel':<16}{'peak slip':>10}{'mean slip':>11}",
+    ]
+    for w in result["wheels"]:
+        lines.append(f"{w['name']:<16}{100 * w['peak_slip']:>9.1f}%{100 * w['mean_slip']:>10.1f}%")
+    if c["min"] is not None:
+        below = 100 * c["fraction_below_1"]
+        lines.append(f"c: min {c['min']:.3f}  mean {c['mean']:.3f}  below 1 for {below:.1f}% of ticks")
+    for fault in result["faults"]:
+        lines.append(f"fault: {fault}")
+    lines.append(f"trajectory_hash: {result['trajectory_hash']}")
+    return "\n".join(lines)
+
+
+def dumps(result: dict[str, Any]) -> str:
+    return json.dumps(result, indent=2, sort_keys=True)

@@ -1,0 +1,46 @@
+"""The pybullet sim as the plant process."""
+
+from __future__ import annotations
+
+import pydantic
+from pydantic import BaseModel, ConfigDict, Field
+
+from services.plant_node import PlantNode
+from services.sim.plant import SimPlant
+from services.sim.scene import Scene
+from services.vehicle import load_vehicle
+from stack.compose import describe
+from stack.node import Node, NodeContext
+
+
+class Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    command_max_age_periods: float = Field(3.0, gt=0, description="realtime deadman: command age, control periods")
+
+
+def check(compose) -> None:
+    """Scene and vehicle belong to the sim: refuse a bad one before any process starts."""
+    if compose.vehicle is None:
+        raise ValueError("vehicle: the sim needs a vehicle file")
+    load_vehicle(compose.vehicle)
+    try:
+        Scene.model_validate(compose.scene)
+    except pydantic.ValidationError as exc:
+        raise ValueError(f"scene.{describe(exc)}") from None
+    physics, control = compose.rates.physics_hz, compose.rates.control_hz
+    if physics % control:
+        raise ValueError(f"rates: physics_hz ({physics:g}) must be a multiple of control_hz ({control:g})")
+
+
+def build(ctx: NodeContext) -> Node:
+    compose = ctx.compose
+    vehicle = load_vehicle(compose.vehicle)
+    plant = SimPlant(
+        vehicle,
+        Scene.model_validate(compose.scene),
+        physics_hz=int(compose.rates.physics_hz),
+        control_hz=int(compose.rates.control_hz),
+        seed=compose.seed,
+    )
+    max_age = ctx.settings.command_max_age_periods / compose.rates.control_hz
+    return PlantNode(ctx, plant, len(vehicle.wheels), max_age)

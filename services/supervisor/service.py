@@ -1,0 +1,177 @@
+"""The supervisor: mission (drive, climb, stop), body-configuration kinematics, safety.
+
+References for tick k come from the body state of tick k and reach the drives one tick
+late, as every non-plant input does in lockstep.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from schemas.messages import BodyCommand, BodyState, EStop, SupervisorStatus, WheelReference
+from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
+from stack.node import Input, Node, NodeContext, Output
+
+
+class Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    speed: float = Field(0.25, ge=0, le=2.0, description="m/s toward the step (sign from scene.direction)")
+    twist: list[float] | None = Field(None, description="[vx, vy, wz] (m/s, m/s, rad/s); overrides speed")
+    duration_s: float | None = Field(None, gt=0, description="drive mission: finish ok after this long")
+    time_limit_s: float = Field(60.0, gt=0, description="a step mission not climbed by then has failed")
+    ramp_s: float = Field(0.5, ge=0, description="speed ramp at start and stop, s")
+    max_tilt: float = Field(0.6, gt=0, description="rad of pitch or roll beyond which the body is not upright")
+    on_top_margin: float = Field(0.05, ge=0, description="m the rear wheels must be past the step face")
+    rate_filter: float = Field(0.2, gt=0, le=1, description="low-pass factor on link and pitch rates")
+
+    @field_validator("twist")
+    @classmethod
+    def _three(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and len(v) != 3:
+            raise ValueError("twist takes three numbers: [vx, vy, wz]")
+        return v
+
+
+class Supervisor(Node):
+    def __init__(self, ctx: NodeContext) -> None:
+        super().__init__(ctx)
+        self.s: Settings = ctx.settings
+        self.vehicle: Vehicle = load_vehicle(ctx.compose.vehicle)
+        scene = ctx.compose.scene
+        self.step_mission = scene.get("kind", "flat") == "step" and self.s.duration_s is None
+        self.sign = -1.0 if scene.get("direction", "forward") == "backward" else 1.0
+        self.step_distance = float(scene.get("step_distance", 0.6))
+        self.step_height = float(scene.get("step_height", 0.125))
+        xs = [p[0] for p in wheel_positions(self.vehicle)]
+        radius = max(w.radius for w in self.vehicle.wheels)
+        self.trailing = (min(xs) if self.sign > 0 else -max(xs)) - radius  # trailing wheel edge, body x
+        self.dt = 1.0 / ctx.compose.rates.control_hz
+        twist = self.s.twist if self.s.twist is not None else [self.sign * self.s.speed, 0.0, 0.0]
+        self.twist = [float(v) for v in twist]
+        self.phase = "driving"
+        self.fault: str | None = None
+        self.stop_at: float | None = None
+        self.climbed = False
+        self.z0: float | None = None
+        self.prev: BodyState | None = None
+        self.rates: list[float] | None = None
+        self.pitch_rate = 0.0
+        self.lost: list[str] = []
+        self.watches_liveliness = True
+        self.inputs = [
+            Input("body", BodyState, "body/state", trigger=True),
+            Input("estop", EStop, "estop", waited=False),
+            Input("command", BodyCommand, "body/command", waited=False),
+        ]
+        self.outputs = [
+            Output("ref", WheelReference, "wheel/{wheel}/ref"),
+            Output("status", SupervisorStatus, "supervisor/status"),
+        ]
+
+    def on_liveliness(self, node_id: str, alive: bool) -> None:
+        if not alive:
+            self.lost.append(node_id)
+
+    def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
+        body: BodyState = inputs["body"]
+        if body is None:
+            return self._outputs(tick, 0.0, [0.0] * len(self.vehicle.wheels), 0.0)
+        self._safety(tick, inputs["estop"])
+        self._update_rates(body)
+        travelled = self._travelled(body)
+        scale = self._mission(tick, body, travelled)
+        vx, vy, wz = self._twist(inputs["command"])
+        refs = wheel_speeds(
+            self.vehicle,
+            body.link_angles,
+            body.pitch,
+            scale * vx,
+            scale * vy,
+            scale * wz,
+            link_rates=[scale * r for r in self.rates] if self.rates is not None else None,
+            pitch_rate=scale * self.pitch_rate,
+        )
+        return self._outputs(tick, body.t, refs, travelled)
+
+    def _twist(self, command: BodyCommand | None) -> tuple[float, float, float]:
+        if command is not None:
+            return command.vx, command.vy, command.wz
+        vx, vy, wz = self.twist
+        return vx, vy, wz
+
+    def _safety(self, tick: int, estop: EStop | None) -> None:
+        if self.phase == "fault":
+            return
+        why = None
+        if estop is not None:
+            why = f"e-stop from {estop.source}: {estop.reason}"
+        elif self.lost:
+            why = f"lost node {', '.join(self.lost)}"
+        if why is not None:
+            self.phase, self.fault = "fault", why
+            self.emit("fault.safe_stop", why, level="critical", tick=tick)
+
+    def _update_rates(self, body: BodyState) -> None:
+        """Finite differences of the configuration, low-passed: what the body's shape is doing."""
+        prev, a = self.prev, self.s.rate_filter
+        if prev is not None and body.link_angles is not None and prev.link_angles is not None:
+            raw = [(x - y) / self.dt for x, y in zip(body.link_angles, prev.link_angles, strict=True)]
+            old = self.rates or [0.0] * len(raw)
+            self.rates = [o + a * (r - o) for o, r in zip(old, raw, strict=True)]
+            self.pitch_rate += a * ((body.pitch - prev.pitch) / self.dt - self.pitch_rate)
+        self.prev = body
+
+    def _travelled(self, body: BodyState) -> float:
+        if body.pose is None:
+            return body.t * math.hypot(self.twist[0], self.twist[1])
+        return self.sign * body.pose[0]
+
+    def _mission(self, tick: int, body: BodyState, travelled: float) -> float:
+        """Speed scale in [0, 1] for this tick; moves the phase on."""
+        if self.phase == "fault":
+            return 0.0
+        if self.z0 is None and body.pose is not None:
+            self.z0 = body.pose[2]
+        if self.phase == "driving":
+            if self.step_mission and self._on_top(body, travelled):
+                self.climbed = True
+                self._begin_stop(body.t)
+            elif self.s.duration_s is not None and body.t >= self.s.duration_s or body.t >= self.s.time_limit_s:
+                self._begin_stop(body.t)
+        if self.phase == "stopping" and body.t >= self.stop_at + self.s.ramp_s:
+            self.phase = "done"
+            ok = self.climbed or not self.step_mission
+            text = "climbed the step" if self.climbed else ("drive done" if ok else "did not climb in time")
+            self.emit("run.finished", text, tick=tick, ok=ok, climbed=self.climbed, t=body.t, distance=travelled)
+        ramp = self.s.ramp_s
+        up = min(1.0, body.t / ramp) if ramp > 0 else 1.0
+        if self.phase == "driving":
+            return up
+        if self.phase == "stopping":
+            return max(0.0, 1.0 - (body.t - self.stop_at) / ramp) * up if ramp > 0 else 0.0
+        return 0.0
+
+    def _begin_stop(self, t: float) -> None:
+        self.phase, self.stop_at = "stopping", t
+
+    def _on_top(self, body: BodyState, travelled: float) -> bool:
+        upright = abs(body.pitch) < self.s.max_tilt and abs(body.roll) < self.s.max_tilt
+        if body.pose is None or self.z0 is None or not upright:
+            return False
+        past = travelled + self.trailing - self.step_distance >= self.s.on_top_margin
+        return past and body.pose[2] - self.z0 > 0.8 * self.step_height
+
+    def _outputs(self, tick: int, t: float, refs: list[float], travelled: float) -> dict[str, Any]:
+        if self.phase in ("fault", "done"):
+            refs = [0.0] * len(refs)
+        return {
+            "ref": [WheelReference(tick=tick, wheel=i, v_ref=v) for i, v in enumerate(refs)],
+            "status": SupervisorStatus(tick=tick, t=t, phase=self.phase, distance=travelled, fault=self.fault),
+        }
+
+
+def build(ctx: NodeContext) -> Node:
+    return Supervisor(ctx)

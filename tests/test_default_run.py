@@ -1,0 +1,97 @@
+"""The README's main job end to end: real processes, a real router, a real .rrd read back."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT, alive, holostep, pids, start_holostep, wait_for_line
+
+pytestmark = pytest.mark.slow
+RERUN = str(Path(ROOT, ".venv/bin/rerun")) if Path(ROOT, ".venv/bin/rerun").exists() else "rerun"
+
+
+def verify(rrd: Path) -> None:
+    res = subprocess.run([RERUN, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def inspect_json(rrd: Path) -> dict:
+    res = holostep("inspect", str(rrd), "--json")
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout)
+
+
+@pytest.mark.parametrize("method", ["standard", "proposed"])
+def test_step125_climbs_distributed_equals_inprocess_and_the_recording_agrees(tmp_path, method):
+    up_dir, in_dir = tmp_path / "up", tmp_path / "in"
+    res = holostep("up", "compose/step125.yaml", "--set", f"estimator.method={method}", "--run-dir", str(up_dir))
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
+    assert "climbed: yes" in res.stdout and "trajectory_hash:" in res.stdout
+    summary = json.loads((up_dir / "summary.json").read_text())
+    assert summary["climbed"] and summary["gaps"] == 0
+
+    res = holostep("run", "compose/step125.yaml", "--inprocess", "--set", f"estimator.method={method}",
+                   "--run-dir", str(in_dir))
+    assert res.returncode == 0, res.stderr[-2000:]
+    inproc = json.loads((in_dir / "summary.json").read_text())
+    assert inproc["trajectory_hash"] == summary["trajectory_hash"]
+
+    rrd = up_dir / "recording.rrd"
+    verify(rrd)
+    read = inspect_json(rrd)
+    assert read["climbed"] == summary["climbed"] and read["trajectory_hash"] == summary["trajectory_hash"]
+    assert read["gaps"] == 0 and read["ticks"] == summary["ticks"]
+    for a, b in zip(read["wheels"], summary["wheels"], strict=True):
+        assert abs(a["peak_slip"] - b["peak_slip"]) < 1e-6 and abs(a["mean_slip"] - b["mean_slip"]) < 1e-6
+
+
+def test_same_seed_twice_is_bit_identical(tmp_path):
+    hashes = []
+    for name in ("a", "b"):
+        res = holostep("up", "compose/step125.yaml", "--set", "estimator.method=standard", "--run-dir",
+                       str(tmp_path / name))
+        assert res.returncode == 0, res.stdout[-2000:]
+        hashes.append(json.loads((tmp_path / name / "summary.json").read_text())["trajectory_hash"])
+    assert hashes[0] == hashes[1]
+
+
+def test_backward_approach_climbs(tmp_path):
+    res = holostep("run", "compose/step125.yaml", "--inprocess", "--set", "scene.direction=backward",
+                   "--set", "estimator.method=standard", "--run-dir", str(tmp_path))
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    assert json.loads((tmp_path / "summary.json").read_text())["climbed"]
+
+
+def test_flat_twist_is_tracked_within_5_percent(tmp_path):
+    res = holostep("up", "compose/flat.yaml", "--set", "supervisor.twist=[0.2,0.1,0.3]", "--run-dir", str(tmp_path))
+    assert res.returncode == 0, res.stdout[-3000:]
+    from services.recorder.inspect import read
+
+    rec = read(tmp_path / "recording.rrd")
+    for leaf, want in (("vx", 0.2), ("vy", 0.1), ("wz", 0.3)):
+        series = rec.scalar(f"/body/{leaf}")
+        settled = [v for t, v in series.values() if 2.0 <= t <= 5.5]
+        assert settled, leaf
+        mean = sum(settled) / len(settled)
+        assert abs(mean - want) <= 0.05 * abs(want), f"{leaf}: {mean:.4f} vs {want}"
+
+
+def test_ctrl_c_halfway_leaves_a_valid_recording(tmp_path, reap):
+    proc = start_holostep("up", "compose/step125.yaml", "--run-dir", str(tmp_path))
+    reap.append(proc)
+    wait_for_line(proc, "run started")
+    children = pids(tmp_path)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 130, out[-2000:]
+    assert [n for n, p in children.items() if alive(p)] == []
+    verify(tmp_path / "recording.rrd")
+    read = inspect_json(tmp_path / "recording.rrd")
+    assert read["ticks"] > 100 and not read["finished"] and read["gaps"] == 0

@@ -1,0 +1,64 @@
+"""The drive agent's wiring: rim speed from omega, c from the estimate, zero torque on stale inputs."""
+
+from __future__ import annotations
+
+import pytest
+
+from schemas.messages import SlipEstimate, WheelReference, WheelState
+from services.drive.service import DriveAgent, Settings
+from stack.compose import load
+from stack.node import NodeContext
+
+
+def agent(tmp_path, index=2):
+    compose = load("compose/step125.yaml")
+    return DriveAgent(NodeContext("drive", index, 7, Settings(), compose, tmp_path))
+
+
+def estimate(c, scale=None):
+    n = 7
+    return SlipEstimate(tick=0, method="x", e=[0.0] * n, cond1=[False] * n, cond2=[False] * n, c_i=[c] * n, c=c,
+                        scale=scale)
+
+
+def inputs(omega=0.0, v_ref=0.25, est=None, tick=5):
+    return {
+        "state": WheelState(tick=tick, t=0.0, wheel=2, angle=0.0, omega=omega, load=0.0),
+        "ref": WheelReference(tick=tick - 1, wheel=2, v_ref=v_ref),
+        "estimate": est,
+    }
+
+
+def test_report_carries_rim_speeds_and_the_scaled_torque(tmp_path):
+    a = agent(tmp_path)
+    out = a.step(5, inputs(omega=2.0, est=estimate(0.5)))
+    rep, cmd = out["report"], out["command"]
+    assert rep.v == pytest.approx(2.0 * a.radius) and rep.v_ref == 0.25
+    assert rep.tau > 0 and rep.tau_out == pytest.approx(0.5 * rep.tau) and cmd.torque == rep.tau_out
+    assert cmd.wheel == 2 and cmd.tick == 5
+
+
+def test_a_per_wheel_scale_overrides_the_global_c(tmp_path):
+    a = agent(tmp_path)
+    out = a.step(5, inputs(est=estimate(0.5, scale=[1, 1, 0.25, 1, 1, 1, 1])))
+    assert out["report"].tau_out == pytest.approx(0.25 * out["report"].tau)
+
+
+def test_torque_limit_comes_from_the_vehicle(tmp_path):
+    a = agent(tmp_path)
+    out = a.step(5, inputs(omega=-50.0, v_ref=2.0))
+    assert out["report"].tau == pytest.approx(a.controller.settings.torque_limit)
+
+
+@pytest.mark.parametrize("missing", ["state", "ref"])
+def test_stale_inputs_mean_zero_torque(tmp_path, missing):
+    a = agent(tmp_path)
+    a.step(5, inputs(omega=0.0))
+    data = inputs(omega=0.0, tick=6)
+    data[missing] = None
+    out = a.step(6, data)
+    assert out["command"].torque == 0.0 and out["report"].tau_out == 0.0
+
+
+def test_fault_action_is_zero_torque(tmp_path):
+    assert agent(tmp_path).on_fault(9, "timeout")["command"].torque == 0.0

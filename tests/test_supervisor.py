@@ -1,0 +1,93 @@
+"""The supervisor as a pure step function: references from the twist, the mission, safe stops."""
+
+from __future__ import annotations
+
+import pytest
+
+from schemas.messages import BodyState, EStop
+from services.supervisor.service import Settings, Supervisor
+from services.vehicle import flat_wheel_speeds, load_vehicle
+from stack.compose import load
+from stack.node import NodeContext
+
+
+def supervisor(tmp_path, compose_file="compose/flat.yaml", sets=(), **settings):
+    compose = load(compose_file, list(sets))
+    merged = {**compose.services["supervisor"].settings, **settings}
+    ctx = NodeContext("supervisor", 0, 1, Settings(**merged), compose, tmp_path)
+    node = Supervisor(ctx)
+    events = []
+    node.emit = lambda kind, text="", level="info", tick=None, **data: events.append((kind, level, data))
+    return node, events
+
+
+def body(tick, t, x=0.0, z=0.2, pitch=0.0):
+    return BodyState(tick=tick, t=t, link_angles=None, pitch=pitch, roll=0.0, pose=[x, 0, z, 0, 0, 0, 1],
+                     twist=[0.0] * 6)
+
+
+def step(node, tick, t, estop=None, **kw):
+    return node.step(tick, {"body": body(tick, t, **kw), "estop": estop, "command": None})
+
+
+def test_references_follow_the_twist_after_the_ramp(tmp_path):
+    node, _ = supervisor(tmp_path, twist=[0.2, 0.1, 0.3], ramp_s=0.5)
+    out = step(node, 200, 1.0)
+    want = flat_wheel_speeds(node.vehicle, 0.2, 0.1, 0.3)
+    assert [r.v_ref for r in out["ref"]] == pytest.approx(want)
+    half = step(node, 201, 0.25)  # a quarter second in: half the ramp
+    assert [r.v_ref for r in half["ref"]] == pytest.approx([v / 2 for v in want])
+    assert out["status"].phase == "driving"
+
+
+def test_drive_mission_finishes_ok_after_its_duration(tmp_path):
+    node, events = supervisor(tmp_path, duration_s=1.0, ramp_s=0.2)
+    phases = [step(node, k, k * 0.005)["status"].phase for k in range(0, 300)]
+    assert "stopping" in phases and phases[-1] == "done"
+    finished = [e for e in events if e[0] == "run.finished"]
+    assert len(finished) == 1 and finished[0][2]["ok"] is True
+
+
+def test_step_mission_climbs_only_when_past_the_face_and_up(tmp_path):
+    node, events = supervisor(tmp_path, "compose/step125.yaml", ramp_s=0.1)
+    assert step(node, 0, 0.0, x=0.0, z=0.2)["status"].phase == "driving"
+    assert step(node, 1, 1.0, x=1.5, z=0.2)["status"].phase == "driving", "not risen: not on top"
+    assert step(node, 2, 1.1, x=1.5, z=0.33, pitch=0.9)["status"].phase == "driving", "tilted: not upright"
+    assert step(node, 3, 1.2, x=1.5, z=0.33)["status"].phase == "stopping"
+    out = step(node, 4, 1.4, x=1.5, z=0.33)
+    assert out["status"].phase == "done" and all(r.v_ref == 0.0 for r in out["ref"])
+    assert [e[2]["climbed"] for e in events if e[0] == "run.finished"] == [True]
+
+
+def test_time_limit_fails_a_step_mission(tmp_path):
+    node, events = supervisor(tmp_path, "compose/step125.yaml", time_limit_s=0.5, ramp_s=0.1)
+    for k in range(200):
+        step(node, k, k * 0.005)
+    assert [e[2]["ok"] for e in events if e[0] == "run.finished"] == [False]
+
+
+def test_estop_means_zero_references_and_a_fault(tmp_path):
+    node, events = supervisor(tmp_path, twist=[0.2, 0.0, 0.0])
+    assert any(r.v_ref != 0 for r in step(node, 300, 1.5)["ref"])
+    out = step(node, 301, 1.505, estop=EStop(source="test", reason="button"))
+    assert all(r.v_ref == 0.0 for r in out["ref"]) and out["status"].phase == "fault"
+    assert "button" in out["status"].fault
+    assert ("fault.safe_stop", "critical") in [(k, lv) for k, lv, _ in events]
+    assert all(r.v_ref == 0.0 for r in step(node, 302, 1.51)["ref"]), "a fault latches"
+
+
+def test_lost_node_means_a_safe_stop(tmp_path):
+    node, _ = supervisor(tmp_path, twist=[0.2, 0.0, 0.0])
+    node.on_liveliness("drive.3", True)
+    assert step(node, 300, 1.5)["status"].phase == "driving"
+    node.on_liveliness("drive.3", False)
+    out = step(node, 301, 1.505)
+    assert out["status"].phase == "fault" and "drive.3" in out["status"].fault
+    assert all(r.v_ref == 0.0 for r in out["ref"])
+
+
+def test_backward_drives_toward_negative_x(tmp_path):
+    node, _ = supervisor(tmp_path, "compose/step125.yaml", sets=["scene.direction=backward"])
+    vehicle = load_vehicle(node.ctx.compose.vehicle)
+    out = step(node, 400, 2.0)
+    assert [r.v_ref for r in out["ref"]] == pytest.approx(flat_wheel_speeds(vehicle, -0.25, 0.0, 0.0))
