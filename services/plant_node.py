@@ -20,7 +20,15 @@ class PlantNode(Node):
         self.plant = plant
         self.n = n_wheels
         self.inputs = [
-            Input("commands", WheelCommand, "wheel/*/command", delay=1, count=n_wheels, max_age=command_max_age)
+            Input(
+                "commands",
+                WheelCommand,
+                "wheel/*/command",
+                delay=1,
+                count=n_wheels,
+                max_age=command_max_age,
+                partial=True,
+            )
         ]
         self.outputs = [
             Output("state", WheelState, "wheel/{wheel}/state"),
@@ -56,10 +64,10 @@ class PlantNode(Node):
             ),
         }
 
-    def _torques(self, commands: list[WheelCommand]) -> list[float]:
+    def _torques(self, commands: list[WheelCommand] | None) -> list[float]:
         """Zero for a wheel with no fresh command: the deadman lives in the plant, the last hop."""
         torques = [0.0] * self.n
-        for cmd in commands:
+        for cmd in commands or []:
             if 0 <= cmd.wheel < self.n:
                 torques[cmd.wheel] = cmd.torque
         return torques

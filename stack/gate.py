@@ -17,20 +17,30 @@ class TickGate:
     k - delay < 0 there is none to wait for and the node gets None (or []).
     """
 
-    def __init__(self, inputs: list[Input]) -> None:
+    def __init__(self, inputs: list[Input], lockstep: bool = True) -> None:
         self.inputs = {inp.name: inp for inp in inputs}
+        self.lockstep = lockstep  # realtime keeps only the latest: nothing is ever taken by tick
         self._by_tick: dict[str, dict[int, dict[str, Message]]] = {n: {} for n in self.inputs}
         self._latest: dict[str, dict[str, tuple[float, Message]]] = {n: {} for n in self.inputs}
         self.floor = 0  # ticks below this were consumed; late copies are dropped
+        self.trigger_tick: int | None = None  # realtime: the tick of the newest trigger
 
     def offer(self, name: str, key: str, msg: Message) -> bool:
-        """Store a message; True if it is one a realtime trigger should react to."""
+        """Store a message; True if a realtime trigger should react to it: a trigger input's
+        message, and for a fan-in the one that completes its set for that tick."""
         inp = self.inputs[name]
-        self._latest[name][key] = (time.monotonic(), msg)
+        latest = self._latest[name]
+        latest[key] = (time.monotonic(), msg)
         tick = getattr(msg, "tick", None)
-        if inp.waited and tick is not None and tick + inp.delay >= self.floor:
+        if self.lockstep and inp.waited and tick is not None and tick + inp.delay >= self.floor:
             self._by_tick[name].setdefault(tick, {})[key] = msg
-        return inp.trigger
+        fires = inp.trigger and (
+            inp.count == 1
+            or (len(latest) >= inp.count and all(getattr(m, "tick", None) == tick for _, m in latest.values()))
+        )
+        if fires:
+            self.trigger_tick = tick
+        return fires
 
     def missing(self, k: int) -> list[str]:
         out = []
@@ -74,6 +84,10 @@ class TickGate:
 
 
 def _shape(inp: Input, got: dict[str, Message]) -> Any:
+    """One message or None; for a fan-in the full list in index order, or None while incomplete
+    (unless the input takes a partial set: the plant zeroes only the wheels that went stale)."""
     if inp.count == 1:
         return next(iter(got.values()), None)
+    if len(got) < inp.count and not inp.partial:
+        return None
     return [got[key] for key in sorted(got, key=natural)]

@@ -28,7 +28,8 @@ class Input:
     for a wildcard fan-in); `waited=False` inputs are side channels (e-stop, operator
     commands) that are used as latest and never waited for.
     realtime: the node steps when a `trigger` input arrives; an input older than
-    `max_age` seconds counts as missing (None).
+    `max_age` seconds counts as missing (None); a fan-in is None until complete, unless it
+    is `partial`, when it is the list of the fresh ones.
     """
 
     name: str
@@ -39,6 +40,7 @@ class Input:
     trigger: bool = False
     waited: bool = True
     max_age: float | None = None
+    partial: bool = False
 
 
 @dataclass(frozen=True)

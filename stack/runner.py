@@ -61,7 +61,7 @@ class NodeRunner:
         self.timeout_s = timeout_s
         self.first_timeout_s = first_timeout_s
         self.node_id = node.ctx.node_id
-        self.gate = TickGate(node.inputs)
+        self.gate = TickGate(node.inputs, lockstep=mode == "lockstep")
         self.stats = Stats()
         self.cond = threading.Condition()
         self.stop = threading.Event()
@@ -231,6 +231,8 @@ class NodeRunner:
         self.publish(self.node.on_fault(k, reason))
 
     def _run_realtime(self) -> None:
+        """Triggered nodes step on their trigger and carry its tick, so a fan-in downstream can
+        match one tick's set; untriggered nodes (the plant) run on the clock and count ticks."""
         has_trigger = any(inp.trigger for inp in self.node.inputs)
         k = 0
         next_at = time.monotonic()
@@ -241,6 +243,7 @@ class NodeRunner:
                     while self.triggered == seen and not self.stop.is_set():
                         self.cond.wait(0.5)
                     seen = self.triggered
+                    k = self.gate.trigger_tick if self.gate.trigger_tick is not None else k
                 else:
                     next_at += self.period
                     delay = next_at - time.monotonic()
@@ -253,7 +256,8 @@ class NodeRunner:
                 inputs = self.gate.latest()
             self.publish(self.node.step(k, inputs))
             self.stats.steps += 1
-            k += 1
+            if not has_trigger:
+                k += 1
 
     # ---- shutdown -----------------------------------------------------------------------
     def request_stop(self, *_: Any) -> None:

@@ -31,11 +31,14 @@ class EstimatorNode(Node):
         n = len(load_vehicle(ctx.compose.vehicle).wheels)
         self.settings = ctx.settings.core()
         self.core = SlipEstimator(self.settings, n, 1.0 / ctx.compose.rates.control_hz)
-        self.inputs = [Input("reports", WheelReport, "wheel/*/report", count=n, trigger=True)]
+        age = 3.0 / ctx.compose.rates.control_hz
+        self.inputs = [Input("reports", WheelReport, "wheel/*/report", count=n, trigger=True, max_age=age)]
         self.outputs = [Output("estimate", SlipEstimate, "slip/estimate")]
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
-        reports: list[WheelReport] = inputs["reports"]
+        reports: list[WheelReport] | None = inputs["reports"]
+        if reports is None:
+            return {}  # realtime: no complete, fresh set of reports; the drives' deadman covers it
         est = self.core.step([r.v_ref for r in reports], [r.v for r in reports], [r.tau for r in reports])
         return {
             "estimate": SlipEstimate(

@@ -7,7 +7,7 @@ late, as every non-plant input does in lockstep.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -26,6 +26,9 @@ class Settings(BaseModel):
     max_tilt: float = Field(0.6, gt=0, description="rad of pitch or roll beyond which the body is not upright")
     on_top_margin: float = Field(0.05, ge=0, description="m the rear wheels must be past the step face")
     rate_filter: float = Field(0.2, gt=0, le=1, description="low-pass factor on link and pitch rates")
+    kinematics: Literal["flat", "configuration", "rates"] = Field(
+        "rates", description="flat: ignore the links; configuration: link angles; rates: angles and their rates"
+    )
 
     @field_validator("twist")
     @classmethod
@@ -84,15 +87,16 @@ class Supervisor(Node):
         travelled = self._travelled(body)
         scale = self._mission(tick, body, travelled)
         vx, vy, wz = self._twist(inputs["command"])
+        kin = self.s.kinematics
         refs = wheel_speeds(
             self.vehicle,
-            body.link_angles,
+            body.link_angles if kin != "flat" else None,
             body.pitch,
             scale * vx,
             scale * vy,
             scale * wz,
-            link_rates=[scale * r for r in self.rates] if self.rates is not None else None,
-            pitch_rate=scale * self.pitch_rate,
+            link_rates=[scale * r for r in self.rates] if self.rates is not None and kin == "rates" else None,
+            pitch_rate=scale * self.pitch_rate if kin == "rates" else 0.0,
         )
         return self._outputs(tick, body.t, refs, travelled)
 
