@@ -73,6 +73,49 @@ def cmd_schemas_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment_paper(args: argparse.Namespace) -> int:
+    import json
+    from typing import get_args
+
+    from services.estimator.core import Method
+    from services.experiment.paper import command_line, experiment
+
+    methods_known = get_args(Method)
+    methods = args.methods.split(",") if args.methods else list(methods_known)
+    unknown = [m for m in methods if m not in methods_known]
+    if unknown:
+        print(
+            f"holostep: --methods: unknown {', '.join(unknown)}; allowed: {', '.join(methods_known)}", file=sys.stderr
+        )
+        return EXIT_USAGE
+    load(args.compose)  # a bad compose file is a one-line error before any run starts
+    out = Path(args.out or f"runs/experiment-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+    result = experiment(
+        Path(args.compose).resolve(),
+        out,
+        args.runs,
+        methods,
+        args.inprocess,
+        args.direction,
+        args.jobs,
+        command_line(sys.argv[1:]),
+    )
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    m: {k: row[k] for k in ("peak_slip", "mean_slip", "max_step_m")}
+                    for m, row in result["table"].items()
+                },
+                indent=2,
+            )
+        )
+    else:
+        print((out / "report.md").read_text().split("\n\n![")[0].split("\n\n", 2)[-1])
+        print(f"report: {out / 'report.md'}")
+    return 0
+
+
 def cmd_estop(args: argparse.Namespace) -> int:
     from schemas.codec import encode
     from schemas.messages import EStop
@@ -142,6 +185,25 @@ def parser() -> argparse.ArgumentParser:
     exp = ssub.add_parser("export", help="write one JSON Schema file per message type")
     exp.add_argument("dir")
     exp.set_defaults(func=cmd_schemas_export)
+
+    exp_p = sub.add_parser("experiment", help="the paper's experiments")
+    esub = exp_p.add_subparsers(dest="experiment", required=True, metavar="NAME")
+    paper = esub.add_parser(
+        "paper", help="Run A (slip on 125 mm) and Run B (highest step) for each method, and a report"
+    )
+    paper.add_argument("--runs", type=int, default=3, help="seeded starts per method and height (default 3)")
+    paper.add_argument("--out", help="report directory (default runs/experiment-<time>)")
+    paper.add_argument(
+        "--inprocess",
+        action="store_true",
+        help="compose in one process per run (fast); adds one distributed twin per method",
+    )
+    paper.add_argument("--json", action="store_true", help="print the table as JSON")
+    paper.add_argument("--direction", choices=["forward", "backward"], default="forward")
+    paper.add_argument("--methods", help="comma-separated estimator methods (default: all)")
+    paper.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel in-process runs")
+    paper.add_argument("--compose", default="compose/step125.yaml", help="the base process set")
+    paper.set_defaults(func=cmd_experiment_paper)
 
     insp = sub.add_parser("inspect", help="summarise a recording (.rrd): slip, c, gaps, faults, hash")
     insp.add_argument("file", help="a run's recording.rrd")

@@ -1,0 +1,153 @@
+"""The experiment's report: a table beside the paper's own numbers, Fig. 3 and Fig. 4 like figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from services.experiment.paper import PAPER, RUN_A_HEIGHT, WHEEL_DIAMETER_M
+from services.experiment.trials import START_POSITION_SIGMA, START_YAW_SIGMA, TIME_LIMIT_S
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.0f} %"
+
+
+def _mm(x: float | None) -> str:
+    return "none" if x is None else f"{1000 * x:.0f} mm"
+
+
+def _ratio(x: float | None) -> str:
+    return "n/a" if x is None else f"{x / WHEEL_DIAMETER_M:.2f}"
+
+
+def table_md(table: dict[str, dict[str, Any]]) -> str:
+    methods = list(table)
+    head = "| figure | paper: standard | paper: proposed | " + " | ".join(f"ours: {m}" for m in methods) + " |"
+    sep = "| --- " * (3 + len(methods)) + "|"
+    rows = [
+        ("peak slip, 125 mm step, 0.25 m/s", "peak_slip", _pct),
+        ("overall slip, same runs", "mean_slip", _pct),
+        ("highest step climbed", "max_step_m", _mm),
+        ("highest step / wheel diameter", "max_step_m", _ratio),
+    ]
+    lines = [head, sep]
+    for label, key, fmt in rows:
+        paper = [fmt(PAPER[m][key]) for m in ("standard", "proposed")]
+        ours = [fmt(table[m][key]) for m in methods]
+        lines.append(f"| {label} | " + " | ".join(paper + ours) + " |")
+    climbs = [f"{table[m]['climbed_125mm']}/{table[m]['runs']}" for m in methods]
+    lines.append("| runs that climbed 125 mm | yes | yes | " + " | ".join(climbs) + " |")
+    return "\n".join(lines)
+
+
+def fig3(out: Path, result: dict[str, Any]) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(result["table"])
+    fig, axes = plt.subplots(len(methods), 1, figsize=(9, 2.8 * len(methods)), sharex=True, squeeze=False)
+    for ax, m in zip(axes[:, 0], methods, strict=True):
+        first = result["run_a"][m][0]
+        fig_data = first["figure"]
+        for i, s in enumerate(fig_data["slip"]):
+            ax.plot(fig_data["t"], [100 * v for v in s], lw=0.8, label=f"wheel {i}")
+        lo, hi = first["window_ticks"]
+        ax.set(
+            ylabel="slip ratio (%)",
+            ylim=(-20, 105),
+            title=f"{m}: peak {100 * first['peak_slip']:.0f} %, overall {100 * first['mean_slip']:.0f} % "
+            f"while passing ({first['name']})",
+        )
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[0, 0].legend(ncol=7, fontsize=7, loc="upper left")
+    fig.tight_layout()
+    path = out / "fig3_slip.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig4(out: Path, result: dict[str, Any]) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    sign = -1.0 if result["direction"] == "backward" else 1.0
+    face = 0.6
+    ax.fill_between([sign * face, sign * (face + 1.0)], 0, RUN_A_HEIGHT, color="0.85", label="step")
+    for m in result["table"]:
+        pts = result["run_a"][m][0]["figure"]["track"]
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, lw=0.8, label=m)
+    ax.set(xlabel="x (m)", ylabel="body z (m)", title="Body track passing the 125 mm step, a point every 0.3 s")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "fig4_track.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(out: Path, result: dict[str, Any]) -> Path:
+    figs = [fig3(out, result), fig4(out, result)]
+    lines = [
+        "# The paper's experiment in holostep",
+        "",
+        f"Reproduce: `{result['command']}`",
+        "",
+        f"{result['runs']} seeded starts per method and height "
+        f"(start offset sigma {1000 * START_POSITION_SIGMA:.0f} mm,"
+        f" yaw sigma {START_YAW_SIGMA:.2f} rad), approach {result['direction']}, 0.25 m/s, time limit "
+        f"{TIME_LIMIT_S:.0f} s. Slip figures are medians over the starts of each run's peak and overall slip "
+        "(eq. 6, ground truth) while the vehicle passes the step; a height counts as climbed when at least "
+        "two thirds of its runs end on top, upright, within the time limit.",
+        "",
+        table_md(result["table"]),
+        "",
+        *[f"![{p.stem}]({p.name})" for p in figs],
+        "",
+        "## Run A: 125 mm step",
+        "",
+        "| run | climbed | time | peak slip | overall slip | c mean | c min | trajectory hash |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for runs in result["run_a"].values():
+        for r in runs:
+            lines.append(
+                f"| {r['name']} | {'yes' if r['climbed'] else 'no'} | {r['time_s']:.2f} s | {_pct(r['peak_slip'])} | "
+                f"{_pct(r['mean_slip'])} | {r['c_mean']:.3f} | {r['c_min']:.3f} | `{r['trajectory_hash']}` |"
+            )
+    lines += ["", "## Run B: height sweep", "", "| method | height | runs climbed |", "| --- | --- | --- |"]
+    for m, b in result["run_b"].items():
+        for h, climbed in b["heights"].items():
+            lines.append(f"| {m} | {_mm(float(h))} | {sum(climbed)}/{len(climbed)} |")
+    if result["twins"]:
+        lines += [
+            "",
+            "## Distributed twins",
+            "",
+            "One distributed run per method (11 processes over Zenoh) beside its in-process twin:",
+            "",
+            "| run | in-process hash | distributed hash | equal |",
+            "| --- | --- | --- | --- |",
+        ]
+        for t in result["twins"].values():
+            lines.append(
+                f"| {t['trial']} | `{t['inprocess_hash']}` | `{t['distributed_hash']}` | "
+                f"{'yes' if t['equal'] else 'NO'} |"
+            )
+    lines += [
+        "",
+        "Every run's recording is `runs/<run>/recording.rrd` beside this report "
+        "(`holostep inspect` reads it; not committed, the command above regenerates it).",
+    ]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
