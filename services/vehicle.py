@@ -7,7 +7,10 @@ kinematics and the 3D view can never disagree about the robot.
 Frames: the body frame has x forward, y left, z up, origin at the body's centre of mass. A passive
 link turns about `axis` through `pivot`; its angle is positive when the link's tip rises relative to
 the body (so the springs, limits and the supervisor all share one sign). A link may carry a roll
-sub-link at its tip: a free joint about `roll.axis` that lets the wheel pair on it share load.
+sub-link at its tip: a free joint about `roll.axis` that lets the wheel pair on it share load. A
+wheel may sit on a sprung vertical slide (`mount`), so that a wheel which would otherwise be a
+redundant rigid contact carries a load set by its spring. The geometry queries take roll joints
+and mounts at their design pose (0).
 """
 
 from __future__ import annotations
@@ -101,6 +104,30 @@ class Link(_Model):
         return tuple(p + self.length * a for p, a in zip(self.pivot, self.arm, strict=True))  # type: ignore[return-value]
 
 
+class Mount(_Model):
+    """A sprung vertical slide between a wheel and its carrier: a spring-loaded drive unit.
+
+    The wheel (with its motor) rides on a slide along the carrier's z axis; a spring pushes it down
+    with preload + spring_rate * travel (travel positive up) plus damping on the travel rate. A
+    wheel rigid on a carrier that other rigid wheels already hold in place is a redundant contact:
+    its share of the load is statically indeterminate (in the sim it floats at ~0 or keeps whatever
+    the settle left). On a slide its load is the spring's force, whatever the others do.
+    """
+
+    spring_rate: NonNegative  # N/m
+    preload: NonNegative  # N pushing the wheel down at travel 0 (the design pose)
+    damping: NonNegative  # N s/m
+    travel: tuple[float, float]  # m, lower, upper; positive lifts the wheel towards its carrier
+    mass: Positive  # kg, the slide's moving part without the wheel
+    inertia: tuple[Positive, Positive, Positive] = (1e-4, 1e-4, 1e-4)  # kg m^2
+
+    @model_validator(mode="after")
+    def _check(self) -> Mount:
+        if not self.travel[0] < 0.0 < self.travel[1]:
+            raise ValueError("travel must satisfy lower < 0 < upper (travel 0 is the design pose)")
+        return self
+
+
 class Wheel(_Model):
     name: str
     group: Group
@@ -110,6 +137,11 @@ class Wheel(_Model):
     radius: Positive  # m
     width: Positive  # m
     mass: Positive  # kg
+    # Collider: a ridge this wide on the mid-plane stands crown_height proud of the full-width
+    # cylinder, so the contact sits on the mid-plane as on an omni wheel's roller (0: flat cylinder).
+    crown_width: Positive = 0.005  # m
+    crown_height: NonNegative = 0.0005  # m
+    mount: Mount | None = None  # None: rigid on its carrier
 
     _dir_unit = field_validator("drive_direction")(lambda v: _unit(v, "drive_direction"))
 
@@ -164,7 +196,8 @@ class Vehicle(_Model):
     @property
     def total_mass(self) -> float:
         links = sum(lk.mass + (lk.roll.mass if lk.roll else 0.0) for lk in self.links)
-        return self.body.mass + links + sum(w.mass for w in self.wheels)
+        mounts = sum(w.mount.mass for w in self.wheels if w.mount is not None)
+        return self.body.mass + links + mounts + sum(w.mass for w in self.wheels)
 
 
 def load_vehicle(path: str | Path) -> Vehicle:
@@ -219,7 +252,7 @@ def _wheel_frames(vehicle: Vehicle, link_angles: Sequence[float] | None) -> list
 
 
 def wheel_positions(vehicle: Vehicle, link_angles: Sequence[float] | None = None) -> list[Vec3]:
-    """Forward kinematics: wheel centres in the body frame (roll sub-links at 0)."""
+    """Forward kinematics: wheel centres in the body frame (roll sub-links and mounts at 0)."""
     return [tuple(float(c) for c in p) for p, _ in _wheel_frames(vehicle, link_angles)]  # type: ignore[misc]
 
 

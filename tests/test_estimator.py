@@ -89,7 +89,7 @@ def test_hand_computed_printed() -> None:
 
 def test_hand_computed_with_default_conditioning() -> None:
     # Same tick: wheel 6 leads the others' mean by 0.25 - 0 = 0.29 > 0.03 m/s, carries
-    # 1 < 0.75 * 2.25 N m, the mean load 14.5/7 clears 0.3 N m; c = 4/9 is above the 0.4 floor.
+    # 1 < 0.5 * 2.25 N m, the mean load 14.5/7 clears 0.3 N m; c = 4/9 is above the 0.4 floor.
     # Wheel 5 (lead 0.125 - 0.125/6 = 0.104) passes (2) and is again cleared by (3).
     est = estimate(HAND_V_REF, HAND_V, HAND_TAU, DEFAULT)
     assert slipping(est) == [5]
@@ -210,6 +210,22 @@ def test_stuck_overloaded_wheel_does_not_make_normal_wheels_slip() -> None:
     assert all(est.cond1[1:])
     assert slipping(est) == []
     assert est.c == 1.0
+
+
+def test_a_stuck_group_does_not_make_the_turning_wheels_slip() -> None:
+    # On a step a whole group sits against the face and the wheels pushing it saturate too:
+    # four wheels stalled at the 3.5 N m limit, three still turning at their reference with
+    # 1.5 N m. Each turning wheel leads the others' mean speed by ~0.15 m/s, so (2) holds, and
+    # carries 1.5 of an others' mean of 2.83 N m (0.53): the default margin clears it, a margin of
+    # 0.25 would not (0.53 < 0.75). A light spinning wheel in the same tick is still flagged.
+    v = [0.25, 0.25, 0.25, 0.02, 0.02, 0.02, 0.02]
+    tau = [1.5, 1.5, 1.5, 3.5, 3.5, 3.5, 3.5]
+    est = estimate(V_REF, v, tau, DEFAULT)
+    assert est.cond1[:3] == [True] * 3
+    assert slipping(est) == [] and est.c == 1.0
+    assert slipping(estimate(V_REF, v, tau, EstimatorSettings(load_margin=0.25))) == [0, 1, 2]
+    v[0], tau[0] = 0.6, 0.3
+    assert slipping(estimate(V_REF, v, tau, DEFAULT)) == [0]
 
 
 def test_stuck_wheel_literal_shows_why_the_load_margin_exists() -> None:

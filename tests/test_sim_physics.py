@@ -94,6 +94,26 @@ def test_pure_sideways_does_not_drift_in_yaw(vehicle):
     assert abs(math.degrees(yaw_of(samples[-1]) - yaw_of(samples[0]))) < 2.0
 
 
+# A wheel below 30 % of the mean normal force passes under a third of the traction the others can
+# and its share is no longer set by the design but by millimetres of tolerance; a redundant rigid
+# contact shows up as ~0 %. The design gives ~75 % (24 N on the middle three against a 31 N mean).
+MIN_LOAD_SHARE = 0.3
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.25, -0.25])
+def test_every_wheel_carries_load_on_flat_floor(vehicle, speed):
+    """At rest after settling, and every tick of the last second of a 3 s cruise at 0.25 m/s."""
+    plant = started(vehicle, Scene(kind="flat"))
+    samples = [plant.read()] if speed == 0.0 else drive(plant, (speed, 0.0, 0.0), 3.0)[-plant.control_hz :]
+    plant.deactivate()
+    weight = vehicle.total_mass * 9.81
+    for s in samples:
+        forces = s.body.contact_forces
+        mean = sum(forces) / len(forces)
+        assert sum(forces) == pytest.approx(weight, rel=0.1), (s.t, forces)
+        assert min(forces) >= MIN_LOAD_SHARE * mean, (s.t, [round(f, 1) for f in forces])
+
+
 def penetration(scene: Scene, r: float, x: float, z: float) -> float:
     """How deep a wheel of radius r centred at (x, z) is in the floor or the step (xz section)."""
     sign = scene.sign

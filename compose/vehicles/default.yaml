@@ -46,7 +46,19 @@ wheels:
   - {name: front_left,  group: front,  carrier: front, position: [0.0, 0.17, 0.0],   drive_direction: [0.8660, -0.5], radius: 0.066, width: 0.035, mass: 0.6}
   - {name: front_right, group: front,  carrier: front, position: [0.0, -0.17, 0.0],  drive_direction: [0.8660, 0.5],  radius: 0.066, width: 0.035, mass: 0.6}
   - {name: middle_left, group: middle, carrier: body,  position: [0.0, 0.17, -0.16], drive_direction: [0.8660, 0.5],  radius: 0.066, width: 0.035, mass: 0.6}
-  - {name: middle_centre, group: middle, carrier: body, position: [0.0, 0.0, -0.16], drive_direction: [1.0, 0.0],    radius: 0.066, width: 0.035, mass: 0.6}
+  - name: middle_centre
+    group: middle
+    carrier: body
+    position: [0.0, 0.0, -0.16]
+    drive_direction: [1.0, 0.0]
+    radius: 0.066
+    width: 0.035
+    mass: 0.6
+    # Spring-loaded drive unit: the middle side wheels already fix the body's height and roll, so a
+    # third rigid wheel on the same line would be a redundant contact whose load is indeterminate
+    # (in the sim it floated at 0 N). On a slide it carries its spring's force: the preload plus the
+    # unit's own weight (~9 N) gives a third of the middle group's share, so the three share equally.
+    mount: {spring_rate: 1000.0, preload: 16.0, damping: 30.0, travel: [-0.03, 0.03], mass: 0.3}
   - {name: middle_right, group: middle, carrier: body, position: [0.0, -0.17, -0.16], drive_direction: [0.8660, -0.5], radius: 0.066, width: 0.035, mass: 0.6}
   - {name: rear_left,   group: rear,   carrier: rear,  position: [0.0, 0.17, 0.0],   drive_direction: [0.8660, 0.5],  radius: 0.066, width: 0.035, mass: 0.6}
   - {name: rear_right,  group: rear,   carrier: rear,  position: [0.0, -0.17, 0.0],  drive_direction: [0.8660, -0.5], radius: 0.066, width: 0.035, mass: 0.6}

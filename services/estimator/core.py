@@ -59,11 +59,11 @@ class EstimatorSettings(BaseModel):
         description="m/s; condition (2) needs e_i to exceed the others' mean by this much; 0 = off",
     )
     load_margin: float = Field(
-        default=0.25,
+        default=0.5,
         ge=0.0,
         lt=1.0,
         description="condition (3) needs |tau_i| below (1 - load_margin) times the others' mean, "
-        "so a normal wheel beside one overloaded wheel is not called light; 0 = off",
+        "so a normal wheel beside overloaded, stuck wheels is not called light; 0 = off",
     )
     c_floor: float = Field(
         default=0.4,

@@ -5,8 +5,12 @@ reads paths) so that inertia comes from the file and revolute limits become Bull
 constraints; `changeDynamics` joint limits did not take in the prototype. Joint indices are looked
 up by name from getJointInfo, never assumed, because Bullet orders links depth-first.
 
-Only the body box and the wheels collide: the arms are thin in reality and a collision shape on
-them would only add snags on the step edge that the real robot does not have.
+A wheel with a `mount` hangs on a hub link on a prismatic joint (the sprung slide) between its
+carrier and its own spin joint; the plant applies the mount's spring and damper.
+
+Each wheel's collider is a crowned cylinder (see `_wheel_collision`). Only the body box and the
+wheels collide: the arms are thin in reality and a collision shape on them would only add snags on
+the step edge that the real robot does not have.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ class VehicleBody:
     wheel_joints: list[int]
     link_joints: list[int]
     roll_joints: list[int]
+    mount_joints: list[int]  # one per wheel with a mount, in vehicle-file order
     link_names: list[str]  # pybullet link order (index 0 .. n-1), base not included
 
 
@@ -50,6 +55,22 @@ def _inertial(mass: float, inertia, xyz=(0.0, 0.0, 0.0)) -> str:
     return (
         f'<inertial><origin xyz="{_f(xyz)}" rpy="0 0 0"/><mass value="{mass:.9g}"/>'
         f'<inertia ixx="{ixx:.9g}" ixy="0" ixz="0" iyy="{iyy:.9g}" iyz="0" izz="{izz:.9g}"/></inertial>'
+    )
+
+
+def _wheel_collision(radius: float, width: float, crown_width: float, crown_height: float) -> str:
+    """The wheel's collider: a full-width cylinder, and a narrow ridge on the mid-plane standing
+    `crown_height` proud of it (the crown; the cylinder's radius is reduced by that much, so the
+    rolling radius stays `radius`). A flat cylinder's lowest points form a line across its width,
+    and Bullet puts the contact at one end of it, off the wheel's mid-plane; an omni wheel rests on
+    one barrel-shaped roller whose contact lies on the mid-plane. The full-width cylinder behind
+    the ridge still takes the step face and edge (the ridge alone sinks into the face on impact)."""
+    if crown_height <= 0.0:
+        return f'<collision><geometry><cylinder radius="{radius:.9g}" length="{width:.9g}"/></geometry></collision>'
+    return (
+        f'<collision><geometry><cylinder radius="{radius - crown_height:.9g}" length="{width:.9g}"/></geometry>'
+        f'</collision><collision><geometry><cylinder radius="{radius:.9g}" length="{min(crown_width, width):.9g}"/>'
+        f"</geometry></collision>"
     )
 
 
@@ -103,13 +124,25 @@ def vehicle_urdf(vehicle: Vehicle) -> str:
         # The rotor's inertia only adds to the spin axis, but Bullet rejects tensors that break the
         # triangle inequality, so the diametral moments are raised to half the spin moment.
         i_dia = max(w.mass * (3 * w.radius**2 + w.width**2) / 12, 0.5 * i_spin)
+        parent = carrier_link[w.carrier]
+        if w.mount is not None:
+            # The slide: a hub link at the wheel centre, aligned with the carrier, on a prismatic
+            # joint along the carrier's z; the wheel then turns on the hub.
+            mo, hub = w.mount, f"{w.name}_mount"
+            lo, hi = mo.travel
+            parts.append(f'<link name="{hub}">{_inertial(mo.mass, mo.inertia)}</link>')
+            parts.append(
+                f'<joint name="mount_{w.name}" type="prismatic"><parent link="{parent}"/><child link="{hub}"/>'
+                f'<origin xyz="{_f(pos)}" rpy="0 0 0"/><axis xyz="0 0 1"/>'
+                f'<limit lower="{lo:.9g}" upper="{hi:.9g}" effort="1000" velocity="100"/></joint>'
+            )
+            parent, pos = hub, np.zeros(3)
         parts.append(
             f'<link name="{w.name}">{_inertial(w.mass, (i_dia, i_dia, i_spin))}'
-            f'<collision><geometry><cylinder radius="{w.radius:.9g}" length="{w.width:.9g}"/></geometry>'
-            f"</collision></link>"
+            f"{_wheel_collision(w.radius, w.width, w.crown_width, w.crown_height)}</link>"
         )
         parts.append(
-            f'<joint name="wheel_{w.name}" type="continuous"><parent link="{carrier_link[w.carrier]}"/>'
+            f'<joint name="wheel_{w.name}" type="continuous"><parent link="{parent}"/>'
             f'<child link="{w.name}"/><origin xyz="{_f(pos)}" rpy="{_f(_rpy(rot))}"/>'
             f'<axis xyz="0 0 1"/></joint>'
         )
@@ -141,9 +174,10 @@ def build_vehicle(vehicle: Vehicle, client: int, position: tuple[float, float, f
     wheels = [by_name[f"wheel_{w.name}"] for w in vehicle.wheels]
     links = [by_name[f"link_{lk.name}"] for lk in vehicle.links]
     rolls = [by_name[f"roll_{lk.name}"] for lk in vehicle.links if lk.roll is not None]
+    mounts = [by_name[f"mount_{w.name}"] for w in vehicle.wheels if w.mount is not None]
     n = len(link_names)
     # Bullet's defaults would hide the model: velocity motors that hold every joint, and damping.
     pb.setJointMotorControlArray(body, list(range(n)), pb.VELOCITY_CONTROL, forces=[0.0] * n, physicsClientId=client)
     for j in range(-1, n):
         pb.changeDynamics(body, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0, physicsClientId=client)
-    return VehicleBody(body, wheels, links, rolls, link_names)
+    return VehicleBody(body, wheels, links, rolls, mounts, link_names)

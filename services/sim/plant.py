@@ -6,7 +6,8 @@ a function of (vehicle, scene, rates, seed) and the torque sequence, so reruns a
 
 Per physics substep the plant re-applies what Bullet would otherwise not model:
 the motor's torque-speed line, the passive links' springs and dampers, the roll joints' damping,
-and each wheel's slip-dependent friction coefficient (see services.sim.contact).
+the sprung wheel mounts' springs and dampers, and each wheel's slip-dependent friction
+coefficient (see services.sim.contact).
 """
 
 from __future__ import annotations
@@ -187,16 +188,22 @@ class SimPlant:
                 anisotropicFriction=[1.0, 1.0, fr.axle_mu / mu],
                 physicsClientId=c,
             )
-        joints = pb.getJointStates(vb.body_id, vb.wheel_joints + vb.link_joints + vb.roll_joints, physicsClientId=c)
+        idx = vb.wheel_joints + vb.link_joints + vb.roll_joints + vb.mount_joints
+        joints = pb.getJointStates(vb.body_id, idx, physicsClientId=c)
         applied = [motor_torque(veh, cmd[i], joints[i][1]) for i in range(self._n)]
         forces = list(applied)
         for k, lk in enumerate(veh.links):
             q, dq = joints[self._n + k][0], joints[self._n + k][1]
             forces.append(-(lk.spring_preload + lk.spring_rate * q) - lk.damping * dq)
         rolls = [lk.roll for lk in veh.links if lk.roll is not None]
+        base = self._n + len(veh.links)
         for k, ro in enumerate(rolls):
-            forces.append(-ro.damping * joints[self._n + len(veh.links) + k][1])
-        idx = vb.wheel_joints + vb.link_joints + vb.roll_joints
+            forces.append(-ro.damping * joints[base + k][1])
+        base += len(rolls)
+        mounts = [w.mount for w in veh.wheels if w.mount is not None]
+        for k, mo in enumerate(mounts):
+            q, dq = joints[base + k][0], joints[base + k][1]
+            forces.append(-(mo.preload + mo.spring_rate * q) - mo.damping * dq)
         pb.setJointMotorControlArray(vb.body_id, idx, pb.TORQUE_CONTROL, forces=forces, physicsClientId=c)
         pb.stepSimulation(physicsClientId=c)
         return applied
