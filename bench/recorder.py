@@ -176,7 +176,7 @@ def main() -> None:
                 "all_recorded": all(r["recorded"] == r["sent"] for r in reps),
                 "gaps": max(r["gaps"] for r in reps),
                 "median_publish_msgs_per_s": statistics.median(r["publish_msgs_per_s"] for r in reps),
-        "median_recorded_msgs_per_s": statistics.median(r["recorded_msgs_per_s"] for r in reps),
+                "median_recorded_msgs_per_s": statistics.median(r["recorded_msgs_per_s"] for r in reps),
                 "median_rrd_bytes": statistics.median(r["rrd_bytes"] for r in reps),
             }
         )

@@ -36,8 +36,9 @@ def test_step125_climbs_distributed_equals_inprocess_and_the_recording_agrees(tm
     summary = json.loads((up_dir / "summary.json").read_text())
     assert summary["climbed"] and summary["gaps"] == 0
 
-    res = holostep("run", "compose/step125.yaml", "--inprocess", "--set", f"estimator.method={method}",
-                   "--run-dir", str(in_dir))
+    res = holostep(
+        "run", "compose/step125.yaml", "--inprocess", "--set", f"estimator.method={method}", "--run-dir", str(in_dir)
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     inproc = json.loads((in_dir / "summary.json").read_text())
     assert inproc["trajectory_hash"] == summary["trajectory_hash"]
@@ -54,16 +55,26 @@ def test_step125_climbs_distributed_equals_inprocess_and_the_recording_agrees(tm
 def test_same_seed_twice_is_bit_identical(tmp_path):
     hashes = []
     for name in ("a", "b"):
-        res = holostep("up", "compose/step125.yaml", "--set", "estimator.method=standard", "--run-dir",
-                       str(tmp_path / name))
+        res = holostep(
+            "up", "compose/step125.yaml", "--set", "estimator.method=standard", "--run-dir", str(tmp_path / name)
+        )
         assert res.returncode == 0, res.stdout[-2000:]
         hashes.append(json.loads((tmp_path / name / "summary.json").read_text())["trajectory_hash"])
     assert hashes[0] == hashes[1]
 
 
 def test_backward_approach_climbs(tmp_path):
-    res = holostep("run", "compose/step125.yaml", "--inprocess", "--set", "scene.direction=backward",
-                   "--set", "estimator.method=standard", "--run-dir", str(tmp_path))
+    res = holostep(
+        "run",
+        "compose/step125.yaml",
+        "--inprocess",
+        "--set",
+        "scene.direction=backward",
+        "--set",
+        "estimator.method=standard",
+        "--run-dir",
+        str(tmp_path),
+    )
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     assert json.loads((tmp_path / "summary.json").read_text())["climbed"]
 

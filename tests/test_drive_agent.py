@@ -17,8 +17,9 @@ def agent(tmp_path, index=2):
 
 def estimate(c, scale=None):
     n = 7
-    return SlipEstimate(tick=0, method="x", e=[0.0] * n, cond1=[False] * n, cond2=[False] * n, c_i=[c] * n, c=c,
-                        scale=scale)
+    return SlipEstimate(
+        tick=0, method="x", e=[0.0] * n, cond1=[False] * n, cond2=[False] * n, c_i=[c] * n, c=c, scale=scale
+    )
 
 
 def inputs(omega=0.0, v_ref=0.25, est=None, tick=5):

@@ -41,8 +41,9 @@ def test_sweep_goes_up_until_two_heights_fail_and_down_when_125_fails():
     assert result["b"]["max_step_m"] == pytest.approx(0.110)
     assert min(result["b"]["heights"]) == pytest.approx(0.110)
     assert result["c"]["max_step_m"] == pytest.approx(0.300), "the sweep stops at its ceiling"
-    assert all(len({t.seed for t in runner.calls if t.method == "a" and t.height == h}) == 3
-               for h in result["a"]["heights"])
+    assert all(
+        len({t.seed for t in runner.calls if t.method == "a" and t.height == h}) == 3 for h in result["a"]["heights"]
+    )
 
 
 def test_nothing_climbed_is_none():

@@ -22,8 +22,9 @@ def supervisor(tmp_path, compose_file="compose/flat.yaml", sets=(), **settings):
 
 
 def body(tick, t, x=0.0, z=0.2, pitch=0.0):
-    return BodyState(tick=tick, t=t, link_angles=None, pitch=pitch, roll=0.0, pose=[x, 0, z, 0, 0, 0, 1],
-                     twist=[0.0] * 6)
+    return BodyState(
+        tick=tick, t=t, link_angles=None, pitch=pitch, roll=0.0, pose=[x, 0, z, 0, 0, 0, 1], twist=[0.0] * 6
+    )
 
 
 def step(node, tick, t, estop=None, **kw):

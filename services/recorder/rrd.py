@@ -79,12 +79,19 @@ class RrdWriter:
             depth = 3.0
             rec.log(
                 "world/step",
-                rr.Boxes3D(centers=[[sign * (d + depth / 2), 0.0, h / 2]], half_sizes=[[depth / 2, 2.0, h / 2]],
-                           colors=[[150, 150, 150]], fill_mode="solid"),
+                rr.Boxes3D(
+                    centers=[[sign * (d + depth / 2), 0.0, h / 2]],
+                    half_sizes=[[depth / 2, 2.0, h / 2]],
+                    colors=[[150, 150, 150]],
+                    fill_mode="solid",
+                ),
                 static=True,
             )
-        rec.log("world/floor", rr.Boxes3D(centers=[[0, 0, -0.005]], half_sizes=[[4, 2, 0.005]],
-                                          colors=[[90, 90, 90]]), static=True)
+        rec.log(
+            "world/floor",
+            rr.Boxes3D(centers=[[0, 0, -0.005]], half_sizes=[[4, 2, 0.005]], colors=[[90, 90, 90]]),
+            static=True,
+        )
 
     def link_geometry(self, names: list[str]) -> None:
         """Shapes in each multibody link's own frame, drawn once; poses then move them."""
