@@ -12,6 +12,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from services.sim.scene import Scene
 from services.vehicle import Vehicle
 
 FLUSH_ROWS = 400
@@ -72,19 +73,12 @@ class RrdWriter:
     # ---- static geometry -------------------------------------------------------------
     def _static_world(self, scene: dict) -> None:
         rec = self.rec
-        if scene.get("kind") == "step":
-            h = float(scene.get("step_height", 0.125))
-            d = float(scene.get("step_distance", 0.6))
-            sign = -1.0 if scene.get("direction") == "backward" else 1.0
-            depth = 3.0
+        box = Scene.model_validate(scene).step_box()
+        if box is not None:
+            centre, half = box
             rec.log(
                 "world/step",
-                rr.Boxes3D(
-                    centers=[[sign * (d + depth / 2), 0.0, h / 2]],
-                    half_sizes=[[depth / 2, 2.0, h / 2]],
-                    colors=[[150, 150, 150]],
-                    fill_mode="solid",
-                ),
+                rr.Boxes3D(centers=[centre], half_sizes=[half], colors=[[150, 150, 150]], fill_mode="solid"),
                 static=True,
             )
         rec.log(

@@ -20,7 +20,8 @@ import pybullet as pb
 from services.plant import BodySample, PlantSample, WheelSample
 from services.sim.contact import friction_coefficient, slip_ratio
 from services.sim.multibody import VehicleBody, build_vehicle
-from services.sim.scene import Scene, build_scene
+from services.sim.scene import Scene
+from services.sim.world import build_scene
 from services.vehicle import Vehicle
 
 # 200 Hz: the wheel PI loop's crossover sits near 10-25 Hz, so 8-20 samples per period; a lockstep

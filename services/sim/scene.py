@@ -1,5 +1,8 @@
 """The world a sim run happens in: flat floor, or a step ahead of or behind the vehicle.
 
+Pure (no pybullet), so validating a compose file does not load the physics engine;
+services.sim.world builds it.
+
 The vehicle always starts at the origin facing +x; a `backward` step sits behind it (at -x) so the
 same vehicle file climbs it reversing, as in the paper's "forward or backward" claim.
 """
@@ -9,7 +12,6 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-import pybullet as pb
 from pydantic import BaseModel, ConfigDict, Field
 
 STEP_WIDTH = 4.0  # m, across the path: far wider than the vehicle and any yaw drift
@@ -50,19 +52,11 @@ class Scene(BaseModel):
         """+1 when travel toward the step is +x, -1 when it is -x."""
         return 1.0 if self.direction == "forward" else -1.0
 
-
-def build_scene(scene: Scene, client: int) -> dict[str, int]:
-    """Create floor (and step) in `client`; returns body ids by name. Friction on the world side is
-    the multiplier itself, since Bullet multiplies the two bodies' coefficients."""
-    plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=client)
-    floor = pb.createMultiBody(0.0, plane, physicsClientId=client)
-    pb.changeDynamics(floor, -1, lateralFriction=scene.floor_friction, physicsClientId=client)
-    ids = {"floor": floor}
-    if scene.kind == "step":
-        half = [STEP_DEPTH / 2, STEP_WIDTH / 2, scene.step_height / 2]
-        box = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client)
-        cx = scene.sign * (scene.step_distance + STEP_DEPTH / 2)
-        step = pb.createMultiBody(0.0, box, basePosition=[cx, 0.0, scene.step_height / 2], physicsClientId=client)
-        pb.changeDynamics(step, -1, lateralFriction=scene.step_friction, physicsClientId=client)
-        ids["step"] = step
-    return ids
+    def step_box(self) -> tuple[list[float], list[float]] | None:
+        """(centre, half extents) of the step in the world, or None on flat floor; the sim builds it
+        and the recorder draws it from this one place."""
+        if self.kind != "step":
+            return None
+        half = [STEP_DEPTH / 2, STEP_WIDTH / 2, self.step_height / 2]
+        centre = [self.sign * (self.step_distance + STEP_DEPTH / 2), 0.0, self.step_height / 2]
+        return centre, half

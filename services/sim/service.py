@@ -6,7 +6,6 @@ import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
 from services.plant_node import PlantNode
-from services.sim.plant import SimPlant
 from services.sim.scene import Scene
 from services.vehicle import load_vehicle
 from stack.compose import describe
@@ -33,6 +32,8 @@ def check(compose) -> None:
 
 
 def build(ctx: NodeContext) -> Node:
+    from services.sim.plant import SimPlant  # pybullet loads here, not when a compose file is checked
+
     compose = ctx.compose
     vehicle = load_vehicle(compose.vehicle)
     plant = SimPlant(
