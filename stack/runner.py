@@ -7,6 +7,7 @@ Lockstep traffic uses reliable delivery with blocking congestion control: with
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import signal
 import struct
@@ -28,6 +29,8 @@ log = logging.getLogger("holostep.runner")
 SEQ = struct.Struct("<Q")
 REJECT_EVENTS_IN_FULL = 100  # then one event every REJECT_EVENT_EVERY, so a flood cannot flood the bus
 REJECT_EVENT_EVERY = 100
+SHUTDOWN_GRACE_S = 3.0
+EXIT_STOP_TIMEOUT = 3
 
 
 class SeqStamper:
@@ -261,6 +264,12 @@ class NodeRunner:
 
     # ---- shutdown -----------------------------------------------------------------------
     def request_stop(self, *_: Any) -> None:
+        if not self.stop.is_set():
+            # With its router gone (a SIGKILLed launcher) a Zenoh undeclare or close can block;
+            # a node asked to stop must stop all the same.
+            watchdog = threading.Timer(SHUTDOWN_GRACE_S, os._exit, (EXIT_STOP_TIMEOUT,))
+            watchdog.daemon = True
+            watchdog.start()
         self.stop.set()
         with self.cond:
             self.cond.notify_all()

@@ -77,7 +77,7 @@ def test_sigkill_of_the_launcher_takes_the_children_down(tmp_path, reap):
     children = pids(run)
     proc.kill()
     proc.wait()
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 8  # SIGTERM by PR_SET_PDEATHSIG, then at most the runner's 3 s grace
     while time.monotonic() < deadline and any(alive(p) for p in children.values()):
         time.sleep(0.05)
     assert [n for n, pid in children.items() if alive(pid)] == []
