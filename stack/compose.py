@@ -42,6 +42,10 @@ class Router(Strict):
     embedded: bool = Field(True, description="open a router inside the launcher; else use endpoints")
     endpoints: list[str] = Field(default_factory=list, description="zenoh endpoints, e.g. tcp/127.0.0.1:7447")
     port: int | None = Field(None, ge=1, le=65535, description="embedded router's loopback port; free one if unset")
+    session: Literal["client", "peer"] = Field(
+        "client", description="nodes' zenoh mode: clients of the router, or peers that link to each other"
+    )
+    multicast: bool = Field(False, description="multicast scouting; off so runs on one network stay apart")
 
 
 class Rates(Strict):

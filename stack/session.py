@@ -31,3 +31,11 @@ def open_router(port: int | None = None) -> tuple[zenoh.Session, str]:
 
 def open_client(endpoints: list[str]) -> zenoh.Session:
     return zenoh.open(config("client", connect=endpoints))
+
+
+def open_node(mode: str, endpoints: list[str], multicast: bool) -> zenoh.Session:
+    """A node's session: a client of the run's router, or a peer that also listens on a free
+    loopback port so that the other peers, told of it by the router, link to it directly."""
+    if mode == "client":
+        return zenoh.open(config("client", connect=endpoints, multicast=multicast))
+    return zenoh.open(config("peer", connect=endpoints, listen=["tcp/127.0.0.1:0"], multicast=multicast))

@@ -16,7 +16,7 @@ from stack import logs
 from stack.compose import Compose
 from stack.node import Node, NodeContext
 from stack.runner import NodeRunner
-from stack.session import open_client
+from stack.session import open_node
 
 log = logging.getLogger("holostep.worker")
 
@@ -42,7 +42,7 @@ def main(argv: list[str]) -> int:
     replicas = compose.services[service].replicas
     logs.setup(service if replicas == 1 else f"{service}.{index}")
     node = build_node(compose, service, index, run_dir)
-    session = open_client(endpoints)
+    session = open_node(compose.router.session, endpoints, compose.router.multicast)
     runner = NodeRunner(
         node,
         session,

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from services.recorder.inspect import read
 from tests.conftest import ROOT, alive, holostep, pids, start_holostep, wait_for_line
 
 pytestmark = pytest.mark.slow
@@ -79,15 +80,27 @@ def test_backward_approach_climbs(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["climbed"]
 
 
-def test_flat_twist_is_tracked_within_5_percent(tmp_path):
-    res = holostep("up", "compose/flat.yaml", "--set", "supervisor.twist=[0.2,0.1,0.3]", "--run-dir", str(tmp_path))
+def test_flat_twist_is_tracked_within_5_percent_for_20_s_with_no_gap(tmp_path):
+    res = holostep(
+        "up",
+        "compose/flat.yaml",
+        "--set",
+        "supervisor.twist=[0.2,0.1,0.3]",
+        "--set",
+        "supervisor.duration_s=20",
+        "--run-dir",
+        str(tmp_path),
+    )
     assert res.returncode == 0, res.stdout[-3000:]
-    from services.recorder.inspect import read
-
-    rec = read(tmp_path / "recording.rrd")
+    rrd = tmp_path / "recording.rrd"
+    verify(rrd)
+    summary = inspect_json(rrd)
+    assert summary["gaps"] == 0 and summary["duration_s"] >= 20.0
+    assert summary["messages"]["wheel/3/state"] >= 4000
+    rec = read(rrd)
     for leaf, want in (("vx", 0.2), ("vy", 0.1), ("wz", 0.3)):
         series = rec.scalar(f"/body/{leaf}")
-        settled = [v for t, v in series.values() if 2.0 <= t <= 5.5]
+        settled = [v for t, v in series.values() if 2.0 <= t <= 19.5]
         assert settled, leaf
         mean = sum(settled) / len(settled)
         assert abs(mean - want) <= 0.05 * abs(want), f"{leaf}: {mean:.4f} vs {want}"
@@ -106,3 +119,18 @@ def test_ctrl_c_halfway_leaves_a_valid_recording(tmp_path, reap):
     verify(tmp_path / "recording.rrd")
     read = inspect_json(tmp_path / "recording.rrd")
     assert read["ticks"] > 100 and not read["finished"] and read["gaps"] == 0
+
+
+def test_estop_from_the_cli_stops_the_run_with_a_fault(tmp_path, reap):
+    proc = start_holostep("up", "compose/flat.yaml", "--set", "supervisor.duration_s=60", "--run-dir", str(tmp_path))
+    reap.append(proc)
+    wait_for_line(proc, "run started")
+    time.sleep(1.0)
+    endpoint = json.loads((tmp_path / "router.json").read_text())["endpoints"][0]
+    res = holostep("estop", "--robot", "flat", "--connect", endpoint, "--reason", "test button")
+    assert res.returncode == 0, res.stderr
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1, out[-2000:]
+    assert "fault.safe_stop" in out and "test button" in out
+    read = inspect_json(tmp_path / "recording.rrd")
+    assert any("fault.safe_stop" in f for f in read["faults"])

@@ -21,16 +21,16 @@ pytestmark = pytest.mark.slow
 
 def test_lockstep_is_deterministic_and_equals_inprocess(tmp_path):
     hashes = []
-    for name in ("up1", "up2"):
-        res = holostep("up", TOY, "--run-dir", str(tmp_path / name))
+    for name, session in (("up1", "client"), ("up2", "client"), ("peer", "peer")):
+        res = holostep("up", TOY, "--set", f"router.session={session}", "--run-dir", str(tmp_path / name))
         assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
         hashes.append(trajectory_hash(tmp_path / name))
     res = holostep("run", TOY, "--inprocess", "--run-dir", str(tmp_path / "in"))
     assert res.returncode == 0, res.stderr
     hashes.append(trajectory_hash(tmp_path / "in"))
     assert len(set(hashes)) == 1, hashes
-    final = [(tmp_path / n / "summary.txt").read_text() for n in ("up1", "up2", "in")]
-    assert final[0] == final[1] == final[2]
+    final = [(tmp_path / n / "summary.txt").read_text() for n in ("up1", "up2", "peer", "in")]
+    assert len(set(final)) == 1
     for name in ("up1", "up2"):
         run = tmp_path / name
         assert set(pids(run)) == {"plant", "mixer", *(f"agent.{i}" for i in range(7))}
