@@ -189,7 +189,7 @@ class Launcher:
             event = decode(sample.payload.to_bytes(), sample.encoding, Event)
         except SchemaError:
             return
-        if event.level in ("warning", "error", "critical") or event.kind == "run.finished":
+        if event.level in ("warning", "error", "critical") or event.kind in ("run.finished", "progress"):
             self.echo(f"{event.source:>12} ! {event.level} {event.kind} {event.text}")
         if event.kind == "run.finished":
             ok = bool(event.data.get("ok", True))

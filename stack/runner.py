@@ -154,7 +154,8 @@ class NodeRunner:
         event = Event(
             source=self.node_id, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data
         )
-        log.log(logging.WARNING if level in ("warning", "error", "critical") else logging.INFO, "%s %s", kind, text)
+        # Events travel to the launcher and the recorder; the log keeps only what needs a person.
+        log.log(logging.WARNING if level in ("warning", "error", "critical") else logging.DEBUG, "%s %s", kind, text)
         self._events.put(event)
 
     def _send_events(self) -> None:

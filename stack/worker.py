@@ -54,6 +54,13 @@ def main(argv: list[str]) -> int:
     )
     runner.install_signals()
     runner.declare()
+    log.info(
+        "ready: %s %s, inputs %s, outputs %s",
+        compose.mode,
+        runner.node_id,
+        [i.key for i in node.inputs] or "-",
+        [o.key for o in node.outputs] or "-",
+    )
     rc = 0
     try:
         runner.run()
@@ -64,6 +71,10 @@ def main(argv: list[str]) -> int:
     finally:
         runner.close()
         session.close()
+        rejected = sum(runner.stats.rejected.values())
+        log.info(
+            "stopped after %d steps, %d rejected inputs, %d faults", runner.stats.steps, rejected, runner.stats.faults
+        )
     return rc
 
 

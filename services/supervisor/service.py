@@ -15,6 +15,8 @@ from schemas.messages import BodyCommand, BodyState, EStop, SupervisorStatus, Wh
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import Input, Node, NodeContext, Output
 
+PROGRESS_EVERY_S = 1.0  # sim time between progress events: a person watching a run sees it move
+
 
 class Settings(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -63,6 +65,7 @@ class Supervisor(Node):
         self.rates: list[float] | None = None
         self.pitch_rate = 0.0
         self.lost: list[str] = []
+        self.next_progress_t = PROGRESS_EVERY_S
         self.watches_liveliness = True
         self.inputs = [
             Input("body", BodyState, "body/state", trigger=True),
@@ -86,6 +89,9 @@ class Supervisor(Node):
         self._update_rates(body)
         travelled = self._travelled(body)
         scale = self._mission(tick, body, travelled)
+        if body.t + 1e-9 >= self.next_progress_t:
+            self.next_progress_t += PROGRESS_EVERY_S
+            self.emit("progress", f"t {body.t:5.1f} s  {self.phase:<8}  travelled {travelled:+.3f} m", tick=tick)
         vx, vy, wz = self._twist(inputs["command"])
         kin = self.s.kinematics
         refs = wheel_speeds(
