@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from services.experiment.trials import Trial, compose_for, measure, run_trial
+from stack.compose import load
 
 PAPER = {
     "standard": {"peak_slip": 1.0, "mean_slip": None, "max_step_m": 0.125},
@@ -181,6 +182,7 @@ def experiment(
         "direction": direction,
         "runs": runs,
         "inprocess": inprocess,
+        "step_distance": float(load(compose_file).scene.get("step_distance", 0.6)),
     }
     (out / "results.json").write_text(json.dumps(strip_figures(result), indent=2, sort_keys=True) + "\n")
     from services.experiment.report import write_report

@@ -7,6 +7,7 @@ from typing import Any
 
 from services.experiment.paper import PAPER, RUN_A_HEIGHT, WHEEL_DIAMETER_M
 from services.experiment.trials import START_POSITION_SIGMA, START_YAW_SIGMA, TIME_LIMIT_S
+from services.recorder.inspect import pyplot, save
 
 
 def _pct(x: float | None) -> str:
@@ -42,11 +43,7 @@ def table_md(table: dict[str, dict[str, Any]]) -> str:
 
 
 def fig3(out: Path, result: dict[str, Any]) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     methods = list(result["table"])
     fig, axes = plt.subplots(len(methods), 1, figsize=(9, 2.8 * len(methods)), sharex=True, squeeze=False)
     for ax, m in zip(axes[:, 0], methods, strict=True):
@@ -64,22 +61,14 @@ def fig3(out: Path, result: dict[str, Any]) -> Path:
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)")
     axes[0, 0].legend(ncol=7, fontsize=7, loc="upper left")
-    fig.tight_layout()
-    path = out / "fig3_slip.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / "fig3_slip.png", dpi=110)
 
 
 def fig4(out: Path, result: dict[str, Any]) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 3.6))
     sign = -1.0 if result["direction"] == "backward" else 1.0
-    face = 0.6
+    face = result["step_distance"]
     ax.fill_between([sign * face, sign * (face + 1.0)], 0, RUN_A_HEIGHT, color="0.85", label="step")
     for m in result["table"]:
         pts = result["run_a"][m][0]["figure"]["track"]
@@ -88,11 +77,7 @@ def fig4(out: Path, result: dict[str, Any]) -> Path:
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "fig4_track.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / "fig4_track.png", dpi=110)
 
 
 def write_report(out: Path, result: dict[str, Any]) -> Path:

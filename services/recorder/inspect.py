@@ -106,13 +106,26 @@ def table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot(rec: Recording, result: dict[str, Any], out: Path) -> list[Path]:
-    """PNGs like the paper's Fig. 3 (slip per wheel over time) and Fig. 4 (the body's track)."""
+def pyplot() -> Any:
+    """matplotlib without a display; imported late, since most commands draw nothing."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def save(fig: Any, path: Path, dpi: int = 120) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return path
+
+
+def plot(rec: Recording, result: dict[str, Any], out: Path) -> list[Path]:
+    """PNGs like the paper's Fig. 3 (slip per wheel over time) and Fig. 4 (the body's track)."""
+    plt = pyplot()
     out.mkdir(parents=True, exist_ok=True)
     written = []
     fig, ax = plt.subplots(figsize=(9, 4.5))
@@ -123,11 +136,7 @@ def plot(rec: Recording, result: dict[str, Any], out: Path) -> list[Path]:
     ax.set(xlabel="time (s)", ylabel="slip ratio (%)", title="Slip ratio per wheel (eq. 6)", ylim=(-20, 105))
     ax.grid(alpha=0.3)
     ax.legend(ncol=4, fontsize=8)
-    path = out / "fig3_slip.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    written.append(path)
+    written.append(save(fig, out / "fig3_slip.png"))
 
     xs, zs = rec.scalar("/body/x"), rec.scalar("/body/z")
     if xs:
@@ -145,9 +154,5 @@ def plot(rec: Recording, result: dict[str, Any], out: Path) -> list[Path]:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        path = out / "fig4_track.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        written.append(path)
+        written.append(save(fig, out / "fig4_track.png"))
     return written
