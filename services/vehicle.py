@@ -173,7 +173,7 @@ class Vehicle(_Model):
     name: str
     body: Body
     links: list[Link]
-    wheels: list[Wheel]
+    wheels: list[Wheel] = Field(min_length=2)  # plural-wheel estimation compares each wheel with the others
     motor: Motor
     friction: Friction
 
