@@ -121,8 +121,8 @@ class NodeRunner:
         except SchemaError as exc:
             self._reject(key, str(exc))
             return
-        att = sample.attachment
-        seq = SEQ.unpack(att.to_bytes())[0] if att is not None and len(att.to_bytes()) == SEQ.size else None
+        raw = sample.attachment.to_bytes() if sample.attachment is not None else b""
+        seq = SEQ.unpack(raw)[0] if len(raw) == SEQ.size else None
         with self._watch_lock:  # Zenoh may call back from several threads; observers need not be thread-safe
             self.node.on_message(keys.relative(self.robot, key), msg, seq)
 
