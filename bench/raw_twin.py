@@ -1,0 +1,139 @@
+"""The raw Zenoh twin of the default process set, for bench/lockstep.py: same processes, same keys,
+the same messages per tick with payloads of the same size, lockstep by the same rules, and no
+holostep code at all (no schemas, no runtime). `python bench/raw_twin.py ROLE INDEX ENDPOINT TICKS`.
+
+The bench starts the plant last, once every other role's liveliness token is visible.
+Roles: plant (publishes 7 states and a body state per tick, waits for the 7 commands), drive (state
+of tick k, reference and estimate of k-1 -> command and report), estimator (7 reports -> estimate),
+supervisor (body state -> 7 references and a status), recorder (subscribes to everything).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+
+import zenoh
+
+N = 7
+NS = "rawtwin"
+# Payload sizes of the default run's JSON messages (measured from schemas/, rounded).
+SIZES = {"state": 110, "body": 1400, "command": 50, "report": 110, "ref": 50, "estimate": 330, "status": 90}
+
+
+def payload(kind: str, tick: int) -> bytes:
+    head = f'{{"tick":{tick},"k":"{kind}","pad":"'.encode()
+    return head + b"x" * max(0, SIZES[kind] - len(head) - 2) + b'"}'
+
+
+def tick_of(raw: bytes) -> int:
+    return int(raw[8 : raw.index(b",")])
+
+
+def session(endpoint: str) -> zenoh.Session:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(conf)
+
+
+class Gate:
+    """Per key, the ticks that arrived; a role waits until its tick's set is there."""
+
+    def __init__(self) -> None:
+        self.cond = threading.Condition()
+        self.got: dict[str, set[int]] = {}
+
+    def callback(self, name: str):
+        def on(sample: zenoh.Sample) -> None:
+            tick = tick_of(sample.payload.to_bytes())
+            with self.cond:
+                self.got.setdefault(name, set()).add(tick)
+                self.cond.notify_all()
+
+        return on
+
+    def wait(self, wants: list[tuple[str, int]]) -> None:
+        with self.cond:
+            while not all(t < 0 or t in self.got.get(name, ()) for name, t in wants):
+                self.cond.wait(1.0)
+            for name, t in wants:
+                self.got.get(name, set()).discard(t)
+
+
+def publisher(s: zenoh.Session, key: str) -> zenoh.Publisher:
+    return s.declare_publisher(
+        f"{NS}/{key}", congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
+    )
+
+
+def main(role: str, index: int, endpoint: str, ticks: int) -> None:
+    s = session(endpoint)
+    gate = Gate()
+    subs = []
+
+    def sub(key: str, name: str) -> None:
+        subs.append(s.declare_subscriber(f"{NS}/{key}", gate.callback(name)))
+
+    if role == "plant":
+        for i in range(N):
+            sub(f"wheel/{i}/command", f"cmd{i}")
+        states = [publisher(s, f"wheel/{i}/state") for i in range(N)]
+        body = publisher(s, "body/state")
+        t0 = time.perf_counter()
+        for k in range(ticks):
+            gate.wait([(f"cmd{i}", k - 1) for i in range(N)])
+            for p in states:
+                p.put(payload("state", k))
+            body.put(payload("body", k))
+        gate.wait([(f"cmd{i}", ticks - 1) for i in range(N)])
+        print(json.dumps({"ticks": ticks, "seconds": time.perf_counter() - t0}), flush=True)
+    elif role == "drive":
+        sub(f"wheel/{index}/state", "state")
+        sub(f"wheel/{index}/ref", "ref")
+        sub("slip/estimate", "est")
+        cmd, rep = publisher(s, f"wheel/{index}/command"), publisher(s, f"wheel/{index}/report")
+        token = s.liveliness().declare_token(f"{NS}/node/drive.{index}")
+        for k in range(ticks):
+            gate.wait([("state", k), ("ref", k - 1), ("est", k - 1)])
+            cmd.put(payload("command", k))
+            rep.put(payload("report", k))
+        token.undeclare()
+    elif role == "estimator":
+        for i in range(N):
+            sub(f"wheel/{i}/report", f"rep{i}")
+        est = publisher(s, "slip/estimate")
+        token = s.liveliness().declare_token(f"{NS}/node/estimator")
+        for k in range(ticks):
+            gate.wait([(f"rep{i}", k) for i in range(N)])
+            est.put(payload("estimate", k))
+        token.undeclare()
+    elif role == "supervisor":
+        sub("body/state", "body")
+        refs = [publisher(s, f"wheel/{i}/ref") for i in range(N)]
+        status = publisher(s, "supervisor/status")
+        token = s.liveliness().declare_token(f"{NS}/node/supervisor")
+        for k in range(ticks):
+            gate.wait([("body", k)])
+            for p in refs:
+                p.put(payload("ref", k))
+            status.put(payload("status", k))
+        token.undeclare()
+    elif role == "recorder":
+        count = [0]
+
+        def on_any(sample: zenoh.Sample) -> None:
+            count[0] += 1
+
+        subs.append(s.declare_subscriber(f"{NS}/**", on_any))
+        s.liveliness().declare_token(f"{NS}/node/recorder")
+        threading.Event().wait()  # until the bench kills us
+    time.sleep(0.2)
+    s.close()
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], int(sys.argv[2]), sys.argv[3], int(sys.argv[4]))
