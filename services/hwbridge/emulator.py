@@ -1,0 +1,325 @@
+"""Emulated CiA 402 wheel drives: CANopen slaves for tests and demos without hardware.
+
+python-canopen ships no drive emulator, and its LocalNode keeps its PDO objects apart
+from its object dictionary: what a master writes by SDO into 0x1400/0x1600/0x1800/0x1A00
+never reaches `LocalNode.rpdo`/`tpdo`. So each `EmulatedDrive` is a LocalNode (SDO
+server, NMT slave, heartbeat producer, EMCY producer, from `drive.eds`) plus what a
+real drive's firmware adds: it reads the PDO configuration the master wrote from its
+own object dictionary on entering OPERATIONAL, decodes RPDOs and encodes TPDOs from
+it, serves the process values (statusword, actual values) by SDO from the same model
+the PDOs carry, and runs the CiA 402 state machine and a motor-and-wheel model one
+step per SYNC. Nothing in the bridge knows it talks to this rather than a real drive.
+
+One process hosts every drive of the bus (one socket instead of seven, on a machine
+with two cores); `inject` schedules a fault for the tests: `silent` (heartbeat, PDOs
+and SDO stop, as a drive whose power or cable is cut) or `emcy` (an EMCY frame with
+the code, then FAULT, as an over-current trip).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import canopen
+from pydantic import BaseModel, ConfigDict, Field
+
+from services.hwbridge import cia402
+from services.hwbridge.bus import open_bus
+from services.hwbridge.cia402 import State
+from services.hwbridge.realtime import raise_priority
+from services.hwbridge.service import Settings as BridgeSettings
+from stack.node import Node, NodeContext
+
+EDS = Path(__file__).with_name("drive.eds")
+SYNC_ID = 0x80
+NMT_OPERATIONAL = 5
+MAX_STEP_S = 0.05  # a late SYNC advances the model at most this much: a stall is not a teleport
+STOPPED_OMEGA = 0.05  # rad/s below which a quick stop has stopped the wheel
+EventSink = Callable[..., None]
+
+
+class Injection(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    node_id: int = Field(ge=1, le=127)
+    at_s: float = Field(ge=0, description="s after the drive entered OPERATIONAL")
+    kind: Literal["silent", "emcy"]
+    code: int = Field(0x2310, ge=1, le=0xFFFF, description="EMCY error code (emcy); default: continuous over-current")
+
+
+class Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    bridge: str = Field("hwbridge", description="the bridge service whose bus and node IDs these drives use")
+    node_ids: list[int] | None = Field(None, description="default: the bridge's node IDs, else 1..7")
+    rated_torque_mnm: int = Field(150, gt=0, description="0x6076, motor side, mN m")
+    max_torque_permille: int = Field(1200, gt=0, le=32767, description="0x6072: torque limit, per mille of rated")
+    encoder_increments: int = Field(4096, gt=0, description="0x608F.1, per motor revolution")
+    gear_ratio: float = Field(20.0, gt=0, description="motor revolutions per wheel revolution")
+    inertia: float = Field(0.015, gt=0, description="kg m^2 at the wheel: rotor, wheel and a seventh of the body")
+    damping: float = Field(0.05, ge=0, description="N m s/rad at the wheel: rolling and bearing losses")
+    friction: float = Field(0.05, ge=0, description="N m at the wheel: Coulomb friction")
+    inject: list[Injection] = Field(default_factory=list)
+    realtime_priority: int | None = Field(None, ge=1, le=99, description="SCHED_FIFO priority; None: default")
+
+
+@dataclass
+class Pdo:
+    """One PDO as configured by the master: COB-ID, transmission type, mapped (index, subindex, bits)."""
+
+    cob_id: int
+    transmission: int
+    entries: list[tuple[int, int, int]]
+    syncs: int = 0
+
+
+@dataclass
+class Motor:
+    """The wheel as one rigid inertia with viscous and Coulomb friction, driven at its shaft."""
+
+    inertia: float
+    damping: float
+    friction: float
+    angle: float = 0.0  # rad, wheel
+    omega: float = 0.0  # rad/s, wheel
+
+    def step(self, torque: float, dt: float, brake: bool = False) -> None:
+        """`brake`: the torque only opposes the motion and stops the wheel, never reverses it."""
+        drag = self.damping * self.omega + math.copysign(self.friction, self.omega) * (self.omega != 0.0)
+        if self.omega == 0.0 and (brake or abs(torque) <= self.friction):
+            return  # stiction or the brake holds
+        new = self.omega + (torque - drag) * dt / self.inertia
+        if self.omega != 0.0 and new * self.omega < 0.0 and (brake or abs(torque) <= self.friction):
+            new = 0.0  # friction or a brake stops the wheel, it does not reverse it
+        self.angle += 0.5 * (self.omega + new) * dt
+        self.omega = new
+
+
+@dataclass
+class EmulatedDrive:
+    node: canopen.LocalNode
+    s: Settings
+    emit: EventSink
+    motor: Motor
+    state: State = State.SWITCH_ON_DISABLED
+    controlword: int = 0
+    target: int = 0  # per mille
+    applied: int = 0  # per mille, what the motor got this period
+    mode: int = 0
+    error_code: int = 0
+    rpdos: list[Pdo] = field(default_factory=list)
+    tpdos: list[Pdo] = field(default_factory=list)
+    pending: dict[tuple[int, int], int] = field(default_factory=dict)
+    operational_at: float | None = None
+    last_sync: float | None = None
+    silent: bool = False
+    injections: list[Injection] = field(default_factory=list)
+
+    @property
+    def increments_per_rad(self) -> float:
+        return self.s.encoder_increments * self.s.gear_ratio / (2.0 * math.pi)
+
+    # ---- the object dictionary as the model's window ------------------------------------------
+    def value(self, index: int, subindex: int = 0) -> int | None:
+        """Process values straight from the model, for SDO reads and TPDOs alike: one source of truth."""
+        k = self.increments_per_rad
+        return {
+            cia402.STATUSWORD: cia402.STATUSWORD_OF[self.state],
+            cia402.CONTROLWORD: self.controlword,
+            cia402.TARGET_TORQUE: self.target,
+            cia402.MODE_OF_OPERATION: self.mode,
+            cia402.MODE_DISPLAY: self.mode,
+            cia402.POSITION_ACTUAL: _int32(round(self.motor.angle * k)),
+            cia402.VELOCITY_ACTUAL: _int32(round(self.motor.omega * k)),
+            cia402.TORQUE_ACTUAL: self.applied,
+            cia402.ERROR_CODE: self.error_code,
+        }.get(index)
+
+    def on_sdo_read(self, index: int, subindex: int, od: Any) -> int | None:
+        return None if self.silent else self.value(index, subindex)
+
+    def on_sdo_write(self, index: int, subindex: int, od: Any, data: bytes) -> None:
+        self.write(index, subindex, od.decode_raw(data))
+
+    def write(self, index: int, subindex: int, value: int) -> None:
+        if index == cia402.CONTROLWORD:
+            self.controlword = value
+        elif index == cia402.TARGET_TORQUE:
+            self.target = value
+        elif index == cia402.MODE_OF_OPERATION:
+            self.mode = value
+
+    # ---- PDOs from the dictionary the master wrote ----------------------------------------------
+    def load_pdos(self) -> None:
+        self.rpdos = [p for p in (self._pdo(0x1400 + n, 0x1600 + n) for n in range(2)) if p is not None]
+        self.tpdos = [p for p in (self._pdo(0x1800 + n, 0x1A00 + n) for n in range(2)) if p is not None]
+
+    def _pdo(self, comm: int, mapping: int) -> Pdo | None:
+        cob_id = self._stored(comm, 1)
+        if cob_id & 0x80000000:
+            return None
+        entries = []
+        for sub in range(1, self._stored(mapping, 0) + 1):
+            raw = self._stored(mapping, sub)
+            entries.append((raw >> 16, (raw >> 8) & 0xFF, raw & 0xFF))
+        return Pdo(cob_id & 0x7FF, self._stored(comm, 2), entries)
+
+    def _stored(self, index: int, subindex: int) -> int:
+        od = self.node.object_dictionary[index][subindex]
+        return od.decode_raw(self.node.get_data(index, subindex))
+
+    def on_rpdo(self, pdo: Pdo, data: bytes) -> None:
+        if self.silent:
+            return
+        offset = 0
+        for index, sub, bits in pdo.entries:
+            od = _od_var(self.node, index, sub)
+            n = bits // 8
+            if offset + n <= len(data):
+                self.pending[(index, sub)] = od.decode_raw(bytes(data[offset : offset + n]))
+            offset += n
+
+    def transmit(self, pdo: Pdo) -> None:
+        payload = b""
+        for index, sub, _bits in pdo.entries:
+            v = self.value(index, sub)
+            od = _od_var(self.node, index, sub)
+            payload += od.encode_raw(v if v is not None else od.decode_raw(self.node.get_data(index, sub)))
+        self.node.network.send_message(pdo.cob_id, payload)
+
+    # ---- one SYNC ---------------------------------------------------------------------------------
+    def on_sync(self, now: float) -> None:
+        """Advance the motor under last period's torque, send the actual values, then take the new
+        controlword and target for the coming period: sample at SYNC, apply at SYNC, as a drive does."""
+        if self.node.nmt.state != "OPERATIONAL":
+            if self.operational_at is not None:
+                for pdo in self.rpdos:
+                    self.node.network.unsubscribe(pdo.cob_id)
+                self.operational_at = None
+            return
+        if self.operational_at is None:
+            self.operational_at, self.last_sync = now, now
+            self.load_pdos()
+            for pdo in self.rpdos:
+                self.node.network.subscribe(pdo.cob_id, lambda _id, data, _ts, pdo=pdo: self.on_rpdo(pdo, data))
+        self._inject(now)
+        if self.silent:
+            return
+        dt = min(now - self.last_sync, MAX_STEP_S)
+        self.last_sync = now
+        torque = self.applied / 1000.0 * self.s.rated_torque_mnm / 1000.0 * self.s.gear_ratio
+        self.motor.step(torque, dt, brake=self.state is State.QUICK_STOP_ACTIVE)
+        for pdo in self.tpdos:
+            if 1 <= pdo.transmission <= 240:
+                pdo.syncs += 1
+                if pdo.syncs % pdo.transmission == 0:
+                    self.transmit(pdo)
+        for (index, sub), value in self.pending.items():
+            self.write(index, sub, value)
+        self.pending.clear()
+        self._state_machine()
+        self.applied = self._torque()
+
+    def _state_machine(self) -> None:
+        stopped = self.state is State.QUICK_STOP_ACTIVE and abs(self.motor.omega) < STOPPED_OMEGA
+        new = cia402.device_transition(self.state, self.controlword, quick_stop_done=stopped)
+        if new is State.SWITCH_ON_DISABLED and self.state is State.FAULT:
+            self.error_code = 0
+            self.node.emcy.reset()
+        self._enter(new)
+
+    def _enter(self, new: State) -> None:
+        if new is not self.state:
+            self.emit("emulator.state", f"node {self.node.id}: {self.state.value} -> {new.value}", level="info")
+            self.state = new
+
+    def _torque(self) -> int:
+        """Per mille for the coming period: the target in a torque mode when enabled, full braking
+        while quick-stopping, nothing otherwise (the brake of a disabled drive is not modelled)."""
+        limit = self.s.max_torque_permille
+        if self.state is State.OPERATION_ENABLED and self.mode in (
+            cia402.MODE_CYCLIC_SYNC_TORQUE,
+            cia402.MODE_PROFILE_TORQUE,
+        ):
+            return max(-limit, min(limit, self.target))
+        if self.state is State.QUICK_STOP_ACTIVE and abs(self.motor.omega) >= STOPPED_OMEGA:
+            return -limit if self.motor.omega > 0 else limit
+        return 0
+
+    def _inject(self, now: float) -> None:
+        due = [j for j in self.injections if now - self.operational_at >= j.at_s]
+        for j in due:
+            self.injections.remove(j)
+            if j.kind == "silent":
+                self.silent = True
+                self.node.nmt.stop_heartbeat()
+                self.node.network.unsubscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)
+                self.emit("emulator.silent", f"node {self.node.id}: silent (injected)", level="warning")
+            else:
+                self.error_code = j.code
+                self.node.emcy.send(j.code, register=0x03)  # generic + current
+                self._enter(State.FAULT_REACTION_ACTIVE)
+                self.applied = 0
+                self._enter(State.FAULT)
+                self.emit("emulator.emcy", f"node {self.node.id}: EMCY 0x{j.code:04X} (injected)", level="warning")
+
+
+def _od_var(node: canopen.LocalNode, index: int, sub: int) -> Any:
+    obj = node.object_dictionary[index]
+    return obj if isinstance(obj, canopen.objectdictionary.ODVariable) else obj[sub]
+
+
+def _int32(v: int) -> int:
+    return (v + 2**31) % 2**32 - 2**31
+
+
+class DriveEmulator(Node):
+    """A node with no keys: it only serves the CAN bus, in python-can's notifier thread."""
+
+    def __init__(self, ctx: NodeContext) -> None:
+        super().__init__(ctx)
+        s: Settings = ctx.settings
+        raise_priority(s.realtime_priority)
+        bridge = BridgeSettings.model_validate(ctx.compose.services[s.bridge].settings)
+        ids = s.node_ids or bridge.node_ids or list(range(1, 8))
+        logging.getLogger("canopen").setLevel(logging.WARNING)  # one line per SDO transfer otherwise
+        self.network = canopen.Network(open_bus(bridge.interface, bridge.channel))
+        self.network.NOTIFIER_CYCLE = 0.1  # a quick shutdown
+        self.network.connect()
+        self.drives: list[EmulatedDrive] = []
+        for node_id in ids:
+            node = canopen.LocalNode(node_id, str(EDS))
+            self.network.add_node(node)
+            motor = Motor(s.inertia, s.damping, s.friction)
+            drive = EmulatedDrive(node, s, self._emit, motor, injections=[j for j in s.inject if j.node_id == node_id])
+            node.set_data(cia402.RATED_TORQUE, 0, struct.pack("<I", s.rated_torque_mnm))
+            node.set_data(cia402.MAX_TORQUE, 0, struct.pack("<H", s.max_torque_permille))
+            node.set_data(cia402.ENCODER_RESOLUTION, 1, struct.pack("<I", s.encoder_increments))
+            node.add_read_callback(drive.on_sdo_read)
+            node.add_write_callback(drive.on_sdo_write)
+            node.nmt.send_command(0x80)  # INITIALISING -> PRE-OPERATIONAL
+            self.network.send_message(0x700 + node_id, b"\x00")  # boot-up
+            self.drives.append(drive)
+        self.network.subscribe(SYNC_ID, self._on_sync)
+
+    def _emit(self, *args: Any, **kwargs: Any) -> None:
+        self.emit(*args, **kwargs)  # late-bound: the runtime sets self.emit after build()
+
+    def _on_sync(self, _can_id: int, _data: bytes, _ts: float) -> None:
+        now = time.monotonic()
+        for drive in self.drives:
+            drive.on_sync(now)
+
+    def close(self) -> None:
+        for drive in self.drives:
+            drive.node.nmt.stop_heartbeat()
+        self.network.disconnect()
+
+
+def build(ctx: NodeContext) -> Node:
+    return DriveEmulator(ctx)

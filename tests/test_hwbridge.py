@@ -1,0 +1,229 @@
+"""The hardware bridge: CiA 402 state machine and units (pure), the software bus, and the whole
+stack against emulated drives (slow: real processes through the launcher)."""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+from services.hwbridge import cia402
+from services.hwbridge.bus import open_bus
+from services.hwbridge.cia402 import Scaling, State
+from services.hwbridge.emulator import Motor
+from services.recorder.inspect import read
+from stack.compose import ComposeError, load
+from tests.conftest import ROOT, alive, pids, start_holostep
+
+EMULATED = "compose/hardware-emulated.yaml"
+HEARTBEAT_MS = 50  # the bridge's default, used by the emulated compose file
+CONTROL_PERIOD_S = 1 / 200
+
+
+# ---- CiA 402 state machine ---------------------------------------------------------------------
+def test_every_state_decodes_from_the_statusword_a_device_reports():
+    for state, statusword in cia402.STATUSWORD_OF.items():
+        assert cia402.decode_status(statusword) is state
+        assert cia402.decode_status(statusword | 0x8000) is state  # manufacturer bits do not matter
+
+
+def test_the_master_walks_a_device_to_operation_enabled_in_three_transitions():
+    state, steps = State.SWITCH_ON_DISABLED, []
+    while state is not State.OPERATION_ENABLED:
+        state = cia402.device_transition(state, cia402.towards_enabled(state))
+        steps.append(state)
+        assert len(steps) <= 3
+    assert steps == [State.READY_TO_SWITCH_ON, State.SWITCHED_ON, State.OPERATION_ENABLED]
+
+
+def test_quick_stop_holds_until_the_wheel_stops_then_disables():
+    state = cia402.device_transition(State.OPERATION_ENABLED, cia402.QUICK_STOP)
+    assert state is State.QUICK_STOP_ACTIVE
+    assert cia402.device_transition(state, cia402.QUICK_STOP) is State.QUICK_STOP_ACTIVE
+    assert cia402.device_transition(state, cia402.QUICK_STOP, quick_stop_done=True) is State.SWITCH_ON_DISABLED
+    assert cia402.device_transition(state, cia402.DISABLE_VOLTAGE) is State.SWITCH_ON_DISABLED
+
+
+def test_a_fault_is_left_only_by_an_explicit_reset():
+    assert cia402.towards_enabled(State.FAULT) == cia402.DISABLE_VOLTAGE
+    for cw in (cia402.DISABLE_VOLTAGE, cia402.SHUTDOWN, cia402.ENABLE_OPERATION, cia402.QUICK_STOP):
+        assert cia402.device_transition(State.FAULT, cw) is State.FAULT
+    assert cia402.device_transition(State.FAULT, cia402.FAULT_RESET) is State.SWITCH_ON_DISABLED
+
+
+def test_disable_and_shutdown_from_operation_enabled():
+    assert cia402.device_transition(State.OPERATION_ENABLED, cia402.DISABLE_VOLTAGE) is State.SWITCH_ON_DISABLED
+    assert cia402.device_transition(State.OPERATION_ENABLED, cia402.SHUTDOWN) is State.READY_TO_SWITCH_ON
+    assert cia402.device_transition(State.OPERATION_ENABLED, cia402.DISABLE_OPERATION) is State.SWITCHED_ON
+
+
+# ---- units ---------------------------------------------------------------------------------------
+def test_drive_units_to_wheel_si_units():
+    sc = Scaling(increments_per_motor_rev=4096, gear_ratio=20.0, rated_torque_nm=0.15)
+    per_wheel_rev = 4096 * 20
+    assert sc.angle(per_wheel_rev) == pytest.approx(2 * math.pi)
+    assert sc.omega(per_wheel_rev // 2) == pytest.approx(math.pi)  # half a wheel turn per second
+    assert sc.load(1000) == pytest.approx(3.0)  # rated motor torque times the gear
+    assert sc.per_mille(1.5) == 500
+    assert sc.per_mille(1e6) == 32767  # held to INTEGER16
+
+
+def test_polarity_flips_every_quantity_both_ways():
+    sc = Scaling(4096, 20.0, 0.15, polarity=-1)
+    assert sc.omega(1000) < 0 and sc.angle(1000) < 0 and sc.load(100) < 0
+    assert sc.per_mille(1.5) == -500
+
+
+def test_position_stays_continuous_across_the_int32_wrap():
+    near = 2**31 - 10
+    assert cia402.unwrap32(near, -(2**31) + 5) == near + 15
+    assert cia402.unwrap32(-near, 2**31 - 5) == -near - 15
+
+
+def test_the_emulated_motor_reaches_the_torque_balance_speed_and_a_brake_never_reverses_it():
+    m = Motor(inertia=0.015, damping=0.05, friction=0.05)
+    for _ in range(2000):
+        m.step(0.5, 0.005)
+    assert m.omega == pytest.approx((0.5 - 0.05) / 0.05, rel=1e-3)
+    for _ in range(200):
+        m.step(-3.6, 0.005, brake=True)
+    assert m.omega == 0.0
+
+
+# ---- configuration --------------------------------------------------------------------------------
+def test_the_emulated_compose_file_is_valid_and_realtime():
+    c = load(ROOT / EMULATED)
+    assert c.mode == "realtime"
+    assert c.services["hwbridge"].module == "services.hwbridge.service"
+
+
+@pytest.mark.parametrize(
+    ("assignment", "needle"),
+    [
+        ("hwbridge.node_ids=[1,2,3]", "node_ids: 3 given, the vehicle has 7 wheels"),
+        ("hwbridge.node_ids=[1,2,3,4,5,6,6]", "distinct"),
+        ("mode=lockstep", "mode: realtime"),
+        ("hwbridge.mode_of_operation=position", "mode_of_operation"),
+    ],
+)
+def test_a_bad_bridge_configuration_is_one_line(assignment, needle):
+    with pytest.raises(ComposeError) as err:
+        load(ROOT / EMULATED, [assignment])
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+# ---- the software bus ------------------------------------------------------------------------------
+def test_the_loopback_bus_delivers_to_others_but_not_back_to_the_sender():
+    a = open_bus("udp_multicast", "239.74.163.201")
+    b = open_bus("udp_multicast", "239.74.163.201")
+    other = open_bus("udp_multicast", "239.74.163.202")
+    try:
+        a.send(can.Message(arbitration_id=0x80, data=b"", is_extended_id=False))
+        got = b.recv(1.0)
+        assert got is not None and got.arbitration_id == 0x80
+        assert a.recv(0.2) is None, "a bus hears its own frame: a master would take its SYNC for a node's"
+        assert other.recv(0.2) is None, "another group (another run) heard it"
+    finally:
+        for bus in (a, b, other):
+            bus.shutdown()
+
+
+# ---- the stack against emulated drives (real processes) --------------------------------------------
+def _run(run_dir: Path, reap: list, *sets: str, timeout: float = 60) -> list[tuple[float, str]]:
+    """The launcher until it exits, each output line with its arrival time (s, monotonic)."""
+    args = ["up", EMULATED, "--run-dir", str(run_dir)]
+    for s in sets:
+        args += ["--set", s]
+    proc = start_holostep(*args)
+    reap.append(proc)
+    lines, deadline = [], time.monotonic() + timeout
+    for line in proc.stdout:
+        lines.append((time.monotonic(), line.rstrip()))
+        if time.monotonic() > deadline:
+            proc.kill()
+            break
+    proc.wait(timeout=15)
+    assert not any(alive(pid) for pid in pids(run_dir).values()), "a process outlived the run"
+    return lines
+
+
+@pytest.mark.slow
+def test_wheel_speeds_follow_the_references_on_emulated_drives(tmp_path, reap):
+    lines = _run(tmp_path, reap, "supervisor.duration_s=4", "hwbridge.channel=239.74.163.211")
+    out = "\n".join(t for _, t in lines)
+    assert "run finished (ok)" in out, out[-3000:]
+    assert "plant.fault" not in out, out[-3000:]
+    rec = read(tmp_path / "recording.rrd")
+    for i in range(7):
+        v, ref = rec.scalar(f"/wheels/{i}/v"), rec.scalar(f"/wheels/{i}/v_ref")
+        cruise = [k for k in set(v) & set(ref) if 1.0 <= ref[k][0] <= 3.5 and abs(ref[k][1]) > 0.05]
+        assert len(cruise) > 100, f"wheel {i}: only {len(cruise)} cruise ticks recorded"
+        error = sum(abs(v[k][1] - ref[k][1]) for k in cruise) / len(cruise)
+        assert error < 0.05, f"wheel {i}: mean speed error {error:.3f} m/s"
+
+
+@pytest.fixture(scope="module")
+def faulted_run(tmp_path_factory):
+    """One run, two injected faults: node 4 goes silent at 1.5 s, node 2 sends an EMCY at 2.5 s."""
+    run_dir = tmp_path_factory.mktemp("faults")
+    procs: list = []
+    inject = "[{node_id: 4, at_s: 1.5, kind: silent}, {node_id: 2, at_s: 2.5, kind: emcy, code: 0x2310}]"
+    try:
+        lines = _run(
+            run_dir, procs, "supervisor.duration_s=4", f"drives.inject={inject}", "hwbridge.channel=239.74.163.212"
+        )
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return run_dir, lines, read(run_dir / "recording.rrd")
+
+
+@pytest.mark.slow
+def test_a_silent_drive_is_a_fault_within_three_heartbeats_and_every_other_drive_quick_stops(faulted_run):
+    _, lines, rec = faulted_run
+    silenced = next(t for t, line in lines if "emulator.silent node 4" in line)
+    # Two watchdogs see a silent drive: its TPDOs stop (10 SYNCs, 50 ms) and its heartbeat stops (3 x 50 ms).
+    first_t, first = next((t, line) for t, line in lines if "plant.fault" in line and "drive node 4" in line)
+    heartbeat = next(line for _, line in lines if "plant.fault heartbeat lost: drive node 4" in line)
+    silent_ms = float(re.search(r"silent for (\d+) ms", heartbeat).group(1))
+    limit_s = 3 * HEARTBEAT_MS / 1000
+    assert first_t - silenced <= limit_s, f"first detected {1000 * (first_t - silenced):.0f} ms after the silence"
+    # The heartbeat consumer judges at the first tick past the limit; a loaded two-core machine delays a tick.
+    assert limit_s <= silent_ms / 1000 <= limit_s + 10 * CONTROL_PERIOD_S, heartbeat  # ms, rounded
+    assert "quick stop on all drives" in first, first
+    events = [t for _, t in rec.events]
+    assert not any("heartbeat lost" in e and "node 4" not in e for e in events), "only the silent drive is lost"
+    for node in (1, 2, 3, 5, 6, 7):
+        assert f"drives: emulator.state node {node}: OPERATION ENABLED -> QUICK STOP ACTIVE" in events, node
+    assert not any("node 4: OPERATION ENABLED -> QUICK STOP" in e for e in events), "a silent drive hears nothing"
+
+
+@pytest.mark.slow
+def test_an_emcy_is_an_event_in_the_recording_with_its_error_code(faulted_run):
+    _, _, rec = faulted_run
+    emcy = [(level, t) for level, t in rec.events if "EMCY from drive node 2 (wheel 1): code 0x2310" in t]
+    assert emcy and emcy[0][0].upper() == "ERROR", rec.events[-20:]
+    assert any("drive node 2 (wheel 1) in FAULT" in t for _, t in rec.events)
+
+
+@pytest.mark.parametrize("name", ["compose/hardware.yaml", EMULATED])
+def test_the_hardware_sets_differ_from_the_default_run_only_in_the_plant(name):
+    """Swapping the sim for the bridge is a change of the plant service; the control stack is untouched."""
+    base, hw = load(ROOT / "compose/step125.yaml"), load(ROOT / name)
+    plant = {"sim", "hwbridge", "drives"}
+    assert [s for s in base.services if s not in plant] == [s for s in hw.services if s not in plant]
+    for svc, spec in base.services.items():
+        if svc in plant:
+            continue
+        other = hw.services[svc]
+        assert (other.module, other.replicas) == (spec.module, spec.replicas), svc
+        extra = {k: v for k, v in other.settings.items() if spec.settings.get(k) != v}
+        allowed = {"kinematics", "duration_s"} if svc == "supervisor" else set()
+        assert set(extra) <= allowed, f"{svc}: {extra}"
+    assert (hw.rates, hw.vehicle, hw.seed) == (base.rates, base.vehicle, base.seed)
