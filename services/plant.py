@@ -41,6 +41,7 @@ class PlantSample:
     wheels: list[WheelSample]
     body: BodySample
     faults: list[str] = field(default_factory=list)  # plant-detected faults since the last read
+    stopped: bool = False  # the plant has stopped every wheel itself (e.g. a drive lost): the run cannot go on
 
 
 class Plant(Protocol):
@@ -57,3 +58,6 @@ class Plant(Protocol):
         ...
 
     def deactivate(self) -> None: ...
+
+    # Optional: `estop(reason)`, the plant's own emergency stop (a hardware bridge quick-stops its
+    # drives); PlantNode calls it on the e-stop key and sends zero torque from then on either way.

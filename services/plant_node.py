@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from schemas.messages import BodyState, WheelCommand, WheelState
+from schemas.messages import BodyState, EStop, WheelCommand, WheelState
 from services.plant import Plant
 from stack.node import Input, Node, NodeContext, Output
 
@@ -30,6 +30,8 @@ class PlantNode(Node):
                 partial=True,
             )
         ]
+        self.inputs.append(Input("estop", EStop, "estop", waited=False))
+        self.estopped = False
         self.outputs = [
             Output("state", WheelState, "wheel/{wheel}/state"),
             Output("body", BodyState, "body/state"),
@@ -38,11 +40,18 @@ class PlantNode(Node):
         plant.activate()
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
+        estop: EStop | None = inputs["estop"]
+        if estop is not None and not self.estopped:
+            self.estopped = True
+            self.emit("plant.estop", f"from {estop.source}: {estop.reason}; zero torque", level="critical", tick=tick)
+            stop = getattr(self.plant, "estop", None)
+            if stop is not None:
+                stop(estop.reason)
         if tick > 0:
-            self.plant.write(self._torques(inputs["commands"]))
+            self.plant.write([0.0] * self.n if self.estopped else self._torques(inputs["commands"]))
         sample = self.plant.read()
         for fault in sample.faults:
-            self.emit("plant.fault", fault, level="error", tick=tick)
+            self.emit("plant.fault", fault, level="critical" if sample.stopped else "error", tick=tick)
         b = sample.body
         return {
             "state": [

@@ -4,7 +4,6 @@ stack against emulated drives (slow: real processes through the launcher)."""
 from __future__ import annotations
 
 import math
-import re
 import time
 from pathlib import Path
 
@@ -166,15 +165,11 @@ def test_wheel_speeds_follow_the_references_on_emulated_drives(tmp_path, reap):
         assert error < 0.05, f"wheel {i}: mean speed error {error:.3f} m/s"
 
 
-@pytest.fixture(scope="module")
-def faulted_run(tmp_path_factory):
-    """One run, two injected faults: node 4 goes silent at 1.5 s, node 2 sends an EMCY at 2.5 s."""
-    run_dir = tmp_path_factory.mktemp("faults")
+def _faulted_run(run_dir, inject: str, channel: str):
     procs: list = []
-    inject = "[{node_id: 4, at_s: 1.5, kind: silent}, {node_id: 2, at_s: 2.5, kind: emcy, code: 0x2310}]"
     try:
         lines = _run(
-            run_dir, procs, "supervisor.duration_s=4", f"drives.inject={inject}", "hwbridge.channel=239.74.163.212"
+            run_dir, procs, "supervisor.duration_s=4", f"drives.inject={inject}", f"hwbridge.channel={channel}"
         )
     finally:
         for proc in procs:
@@ -184,19 +179,30 @@ def faulted_run(tmp_path_factory):
     return run_dir, lines, read(run_dir / "recording.rrd")
 
 
+@pytest.fixture(scope="module")
+def silent_run(tmp_path_factory):
+    """Node 4 goes silent at 1.5 s: the bridge quick-stops every drive and the run ends on the fault."""
+    return _faulted_run(tmp_path_factory.mktemp("silent"), "[{node_id: 4, at_s: 1.5, kind: silent}]", "239.74.163.212")
+
+
+@pytest.fixture(scope="module")
+def emcy_run(tmp_path_factory):
+    """Node 2 sends an EMCY at 1.5 s."""
+    return _faulted_run(
+        tmp_path_factory.mktemp("emcy"), "[{node_id: 2, at_s: 1.5, kind: emcy, code: 0x2310}]", "239.74.163.213"
+    )
+
+
 @pytest.mark.slow
-def test_a_silent_drive_is_a_fault_within_three_heartbeats_and_every_other_drive_quick_stops(faulted_run):
-    _, lines, rec = faulted_run
+def test_a_silent_drive_is_a_fault_within_three_heartbeats_and_every_other_drive_quick_stops(silent_run):
+    _, lines, rec = silent_run
     silenced = next(t for t, line in lines if "emulator.silent node 4" in line)
     # Two watchdogs see a silent drive: its TPDOs stop (10 SYNCs, 50 ms) and its heartbeat stops (3 x 50 ms).
     first_t, first = next((t, line) for t, line in lines if "plant.fault" in line and "drive node 4" in line)
-    heartbeat = next(line for _, line in lines if "plant.fault heartbeat lost: drive node 4" in line)
-    silent_ms = float(re.search(r"silent for (\d+) ms", heartbeat).group(1))
     limit_s = 3 * HEARTBEAT_MS / 1000
     assert first_t - silenced <= limit_s, f"first detected {1000 * (first_t - silenced):.0f} ms after the silence"
-    # The heartbeat consumer judges at the first tick past the limit; a loaded two-core machine delays a tick.
-    assert limit_s <= silent_ms / 1000 <= limit_s + 10 * CONTROL_PERIOD_S, heartbeat  # ms, rounded
     assert "quick stop on all drives" in first, first
+    assert "critical fault from hwbridge" in "\n".join(t for _, t in lines), "a lost drive ends the run"
     events = [t for _, t in rec.events]
     assert not any("heartbeat lost" in e and "node 4" not in e for e in events), "only the silent drive is lost"
     for node in (1, 2, 3, 5, 6, 7):
@@ -205,11 +211,11 @@ def test_a_silent_drive_is_a_fault_within_three_heartbeats_and_every_other_drive
 
 
 @pytest.mark.slow
-def test_an_emcy_is_an_event_in_the_recording_with_its_error_code(faulted_run):
-    _, _, rec = faulted_run
+def test_an_emcy_is_an_event_in_the_recording_with_its_error_code(emcy_run):
+    _, lines, rec = emcy_run
     emcy = [(level, t) for level, t in rec.events if "EMCY from drive node 2 (wheel 1): code 0x2310" in t]
-    assert emcy and emcy[0][0].upper() == "ERROR", rec.events[-20:]
-    assert any("drive node 2 (wheel 1) in FAULT" in t for _, t in rec.events)
+    assert emcy and emcy[0][0].upper() == "CRITICAL", rec.events[-20:]
+    assert "critical fault from hwbridge" in "\n".join(t for _, t in lines)
 
 
 @pytest.mark.parametrize("name", ["compose/hardware.yaml", EMULATED])

@@ -302,6 +302,7 @@ class HwPlant:
             wheels=wheels,
             body=BodySample(link_angles=links, pitch=0.0, roll=0.0),
             faults=faults,
+            stopped=self.stopped is not None,
         )
 
     def _fresh(self, d: DriveLink) -> bool:
@@ -379,6 +380,11 @@ class HwPlant:
             self._sync()
             why += "; quick stop on all drives"
         self.faults.append(why)
+
+    def estop(self, reason: str) -> None:
+        """The stack's e-stop key: quick stop on every drive at once, latched until reset()."""
+        with self.lock:
+            self._fault(f"e-stop: {reason}")
 
     def reset(self) -> None:
         """The explicit reset: release the quick-stop latch and fault-reset faulted drives.
