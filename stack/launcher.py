@@ -86,13 +86,8 @@ class Launcher:
             ),
         ]
         try:
-            for service, index, node_id in self.compose.node_ids():
-                self._spawn(service, index, node_id)
-            self._write_pids()
-            self.echo(
-                f"holostep: {len(self.children)} processes, router {', '.join(endpoints)}, run dir {self.run_dir}"
-            )
-            if self._wait_ready():
+            self.echo(f"holostep: router {', '.join(endpoints)}, run dir {self.run_dir}")
+            if self._start_in_order():
                 self._start(session)
                 self._monitor()
         finally:
@@ -143,9 +138,23 @@ class Launcher:
         pids = {node_id: c.proc.pid for node_id, c in self.children.items()}
         (self.run_dir / "processes.json").write_text(json.dumps(pids, indent=2))
 
-    def _wait_ready(self) -> bool:
+    def _start_in_order(self) -> bool:
+        """One service at a time, each ready (every replica's token up) before the next starts:
+        what a service publishes while it configures (a bridge bringing up its drives) reaches
+        the recorder, listed first, instead of going out before anyone listens."""
         deadline = time.monotonic() + self.compose.timeouts.ready_s
-        want = set(self.children)
+        waves: dict[str, list[tuple[int, str]]] = {}
+        for service, index, node_id in self.compose.node_ids():
+            waves.setdefault(service, []).append((index, node_id))
+        for service, members in waves.items():
+            for index, node_id in members:
+                self._spawn(service, index, node_id)
+            self._write_pids()
+            if not self._wait_ready({node_id for _, node_id in members}, deadline):
+                return False
+        return True
+
+    def _wait_ready(self, want: set[str], deadline: float) -> bool:
         while self.outcome is None:
             with self.lock:
                 if want <= self.alive:
@@ -212,8 +221,14 @@ class Launcher:
             with self.lock:
                 lost = list(self.lost)
             if lost:
-                self._finish(EXIT_FAILED, f"lost liveliness of {', '.join(lost)}")
-                return
+                time.sleep(POLL_S)  # a dead process loses its token first: name the exit if there is one
+                if self._check_children():
+                    return
+                with self.lock:
+                    lost = list(self.lost)  # a restarted child is no longer lost
+                if lost:
+                    self._finish(EXIT_FAILED, f"lost liveliness of {', '.join(lost)} (process still running)")
+                    return
             time.sleep(POLL_S)
 
     def _check_children(self) -> bool:
@@ -236,24 +251,27 @@ class Launcher:
 
     # ---- stop ---------------------------------------------------------------------------
     def _stop_all(self) -> None:
-        """Reverse start order, one service at a time (its replicas together): control first,
-        the plant after, and the recorder, listed first, last so it sees everything."""
-        waves: dict[str, list[Child]] = {}
-        for child in self.children.values():
-            waves.setdefault(child.service, []).append(child)
-        for wave in reversed(list(waves.values())):
-            running = [c for c in wave if c.proc.poll() is None]
-            for child in running:
-                child.proc.send_signal(signal.SIGTERM)
-            deadline = time.monotonic() + self.compose.timeouts.stop_s
-            for child in running:
-                try:
-                    child.proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
-                except subprocess.TimeoutExpired:
-                    child.proc.kill()
-                    child.proc.wait()
+        """Every service but the first, signalled in reverse start order (control, then the plant)
+        and stopped together; then the first-listed one, the recorder, so it sees everything.
+        Waiting for each service in turn cost over 2 s on a loaded machine."""
+        children = list(self.children.values())
+        first = children[0].service if children else None
+        self._stop([c for c in reversed(children) if c.service != first])
+        self._stop([c for c in children if c.service == first])
         for thread in self.log_threads:
             thread.join(timeout=1.0)
+
+    def _stop(self, wave: list[Child]) -> None:
+        running = [c for c in wave if c.proc.poll() is None]
+        for child in running:
+            child.proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + self.compose.timeouts.stop_s
+        for child in running:
+            try:
+                child.proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+            except subprocess.TimeoutExpired:
+                child.proc.kill()
+                child.proc.wait()
 
 
 def _describe_rc(rc: int) -> str:

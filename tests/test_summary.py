@@ -75,3 +75,13 @@ def test_faults_and_render():
     assert r["faults"] == ["drive.1: fault.timeout no state"]
     text = render(r)
     assert "trajectory_hash: " + r["trajectory_hash"] in text and "100.0%" in text
+
+
+def test_without_ground_truth_ticks_count_and_slip_is_not_available():
+    s = RunSummary(2, ["a", "b"])
+    for tick in range(5):
+        s.body(tick, tick * 0.005, None)
+    r = s.result()
+    assert r["ticks"] == 5 and r["duration_s"] == 0.02
+    assert all(w["peak_slip"] is None and w["mean_slip"] is None for w in r["wheels"])
+    assert "n/a" in render(r)

@@ -75,9 +75,9 @@ def summarise(rec: Recording) -> dict[str, Any]:
         for tick in sorted(angle):
             summary.wheel_state(tick, i, angle[tick][1], omega[tick][1], load[tick][1])
     slips = [rec.scalar(f"/wheels/{i}/slip") for i in range(n)]
-    common = set(slips[0]).intersection(*slips[1:]) if slips else set()
-    for tick in sorted(common):
-        summary.body(tick, slips[0][tick][0], [s[tick][1] for s in slips])
+    for tick, (t, _) in sorted(rec.scalar("/body/pitch").items()):  # one row per body state
+        row = [s[tick][1] for s in slips if tick in s]
+        summary.body(tick, t, row if len(row) == n else None)
     for tick, (_, c) in sorted(rec.scalar("/estimator/c").items()):
         summary.estimate(tick, c)
     for level, text in rec.events:

@@ -29,7 +29,7 @@ class RunSummary:
     n_wheels: int
     wheel_names: list[str] = field(default_factory=list)
     wheel_rows: list[dict[int, bytes]] = field(default_factory=list)
-    slip_rows: dict[int, tuple[float, list[float]]] = field(default_factory=dict)
+    body_rows: dict[int, tuple[float, list[float] | None]] = field(default_factory=dict)
     c_rows: dict[int, float] = field(default_factory=dict)
     finished: dict[str, Any] | None = None
     finished_tick: int | None = None
@@ -45,8 +45,8 @@ class RunSummary:
             self.wheel_rows[wheel][tick] = wheel_line(tick, angle, omega, load)
 
     def body(self, tick: int, t: float, slip_ratio: list[float] | None) -> None:
-        if slip_ratio is not None:
-            self.slip_rows[tick] = (t, list(slip_ratio))
+        """A plant tick; slip only where there is ground truth (a sim; hardware has none)."""
+        self.body_rows[tick] = (t, list(slip_ratio) if slip_ratio is not None else None)
 
     def estimate(self, tick: int, c: float) -> None:
         self.c_rows[tick] = c
@@ -63,14 +63,10 @@ class RunSummary:
 
     def result(self) -> dict[str, Any]:
         fin = self.finished or {}
-        ticks = sorted(t for t in self.slip_rows if self._kept(t))
-        peaks = [0.0] * self.n_wheels
-        sums = [0.0] * self.n_wheels
-        for tick in ticks:
-            for i, s in enumerate(self.slip_rows[tick][1][: self.n_wheels]):
-                peaks[i] = max(peaks[i], s)
-                sums[i] += s
-        n = len(ticks)
+        ticks = sorted(t for t in self.body_rows if self._kept(t))
+        slips = [row for t in ticks if (row := self.body_rows[t][1]) is not None]
+        peaks = [max((row[i] for row in slips), default=None) for i in range(self.n_wheels)]
+        means = [sum(row[i] for row in slips) / len(slips) if slips else None for i in range(self.n_wheels)]
         cs = [self.c_rows[t] for t in sorted(self.c_rows) if self._kept(t)]
         hashes = []
         for rows in self.wheel_rows:
@@ -83,11 +79,11 @@ class RunSummary:
             "climbed": bool(fin.get("climbed", False)),
             "ok": bool(fin.get("ok", False)),
             "finished": self.finished is not None,
-            "duration_s": self.slip_rows[ticks[-1]][0] if ticks else 0.0,
-            "ticks": n,
+            "duration_s": self.body_rows[ticks[-1]][0] if ticks else 0.0,
+            "ticks": len(ticks),
             "faults": list(self.faults),
             "wheels": [
-                {"name": name, "peak_slip": peaks[i], "mean_slip": sums[i] / n if n else 0.0}
+                {"name": name, "peak_slip": peaks[i], "mean_slip": means[i]}
                 for i, name in enumerate(self.wheel_names)
             ],
             "c": {
@@ -108,7 +104,10 @@ def render(result: dict[str, Any]) -> str:
         f"{'wheel':<16}{'peak slip':>10}{'mean slip':>11}",
     ]
     for w in result["wheels"]:
-        lines.append(f"{w['name']:<16}{100 * w['peak_slip']:>9.1f}%{100 * w['mean_slip']:>10.1f}%")
+        if w["peak_slip"] is None:
+            lines.append(f"{w['name']:<16}{'n/a':>10}{'n/a':>11}   (no ground truth)")
+        else:
+            lines.append(f"{w['name']:<16}{100 * w['peak_slip']:>9.1f}%{100 * w['mean_slip']:>10.1f}%")
     if c["min"] is not None:
         below = 100 * c["fraction_below_1"]
         lines.append(f"c: min {c['min']:.3f}  mean {c['mean']:.3f}  below 1 for {below:.1f}% of ticks")
