@@ -202,7 +202,7 @@ def parser() -> argparse.ArgumentParser:
     paper.add_argument("--direction", choices=["forward", "backward"], default="forward")
     paper.add_argument("--methods", help="comma-separated estimator methods (default: all)")
     paper.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel in-process runs")
-    paper.add_argument("--compose", default="compose/step125.yaml", help="the base process set")
+    paper.add_argument("--compose", default="compose/paper.yaml", help="the base process set (the calibrated vehicle)")
     paper.set_defaults(func=cmd_experiment_paper)
 
     insp = sub.add_parser("inspect", help="summarise a recording (.rrd): slip, c, gaps, faults, hash")

@@ -392,3 +392,71 @@ def test_filter_is_deterministic() -> None:
         est = SlipEstimator(DEFAULT, 7, 0.001)
         runs.append([est.step(V_REF, v if k % 7 else NORMAL_V, tau).c for k in range(100)])
     assert runs[0] == runs[1]
+
+
+# --- the per-wheel method ----------------------------------------------------------------------
+
+per_wheel_settings = all_settings.map(lambda s: s.model_copy(update={"method": "perwheel"}))
+
+
+def test_perwheel_scales_only_the_slipping_wheel() -> None:
+    v, tau = spinning()
+    s = DEFAULT.model_copy(update={"method": "perwheel"})
+    est = estimate(V_REF, v, tau, s)
+    proposed = estimate(V_REF, v, tau, DEFAULT)
+    assert slipping(est) == [2] and est.c_i == proposed.c_i
+    assert est.scale is not None and proposed.scale is None
+    assert est.scale[2] == pytest.approx(max(s.c_floor, proposed.c_i[2]))
+    assert [x for i, x in enumerate(est.scale) if i != 2] == [1.0] * 6  # the loaded wheels keep full torque
+    assert est.c == min(est.scale)
+
+
+@given(ticks(), per_wheel_settings)
+def test_perwheel_factors_within_floor_and_one(tick: tuple, s: EstimatorSettings) -> None:
+    est = estimate(*tick, s)
+    assert est.scale is not None and len(est.scale) == len(tick[0])
+    assert all(s.c_floor <= x <= 1.0 and math.isfinite(x) for x in est.scale)
+    assert all(x == 1.0 for x, slip in zip(est.scale, est.cond2, strict=True) if not slip)
+    assert est.c == min(est.scale)
+
+
+@given(ticks(), per_wheel_settings)
+def test_perwheel_is_one_when_nothing_slips(tick: tuple, s: EstimatorSettings) -> None:
+    est = estimate(*tick, s)
+    if not any(est.cond2):
+        assert est.scale == [1.0] * len(tick[0]) and est.c == 1.0
+
+
+@given(ticks(), per_wheel_settings, st.randoms(use_true_random=False))
+def test_perwheel_permuting_wheels_permutes_the_factors(tick: tuple, s: EstimatorSettings, rnd) -> None:
+    n = len(tick[0])
+    perm = list(range(n))
+    rnd.shuffle(perm)
+    a = estimate(*tick, s)
+    b = estimate(*([x[p] for p in perm] for x in tick), s)
+    assert b.scale == [a.scale[p] for p in perm]
+
+
+@settings(max_examples=50)
+@given(st.integers(2, 7).flatmap(lambda n: st.lists(ticks(n, n), min_size=1, max_size=30)), per_wheel_settings)
+def test_perwheel_filtered_factors_stay_in_range(seq: list, s: EstimatorSettings) -> None:
+    est = SlipEstimator(s, len(seq[0][0]), 0.01)
+    for tick in seq:
+        out = est.step(*tick)
+        assert out.scale is not None and all(s.c_floor <= x <= 1.0 for x in out.scale)
+        assert out.c == min(out.scale) == est.c
+    est.reset()
+    assert est.step(*seq[0]).scale == SlipEstimator(s, len(seq[0][0]), 0.01).step(*seq[0]).scale
+
+
+def test_perwheel_filter_recovers_each_wheel_on_its_own() -> None:
+    dt = 0.01
+    s = EstimatorSettings(method="perwheel", filter_tau=0.0, recovery_rate=0.5, c_floor=0.2)
+    est = SlipEstimator(s, 7, dt)
+    v, tau = spinning(2)
+    first = est.step(V_REF, v, tau)
+    assert first.scale[2] == pytest.approx(estimate(V_REF, v, tau, s).scale[2]) and first.scale.count(1.0) == 6
+    v, tau = spinning(4)  # wheel 2 recovers at the rate while wheel 4 is cut
+    second = est.step(V_REF, v, tau)
+    assert second.scale[2] == pytest.approx(first.scale[2] + 0.5 * dt)
+    assert second.scale[4] == pytest.approx(estimate(V_REF, v, tau, s).scale[4])

@@ -15,7 +15,7 @@ from typing import Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field
 
-Method = Literal["standard", "proposed"]
+Method = Literal["standard", "proposed", "perwheel"]
 Sign = Literal["excess", "printed"]
 
 # A reading beyond this is a sensor or transport fault, not a wheel; rejecting it
@@ -34,7 +34,8 @@ class EstimatorSettings(BaseModel):
 
     method: Method = Field(
         default="proposed",
-        description="'standard': c = 1 always (the paper's baseline); 'proposed': eqs. (1)-(5)",
+        description="'standard': c = 1 always (the paper's baseline); 'proposed': eqs. (1)-(5); "
+        "'perwheel': eq. (4) applied to the slipping wheel(s) only, every other wheel keeps factor 1",
     )
     sign: Sign = Field(
         default="excess",
@@ -107,6 +108,9 @@ class Estimate:
     c_i: list[float]  # per wheel, eq. (4)
     c_raw: float  # min(c_i) clipped to [c_floor, 1], this tick alone
     c: float  # the factor to apply: c_raw from `estimate`, filtered from `SlipEstimator.step`
+    # Per-wheel methods only: each wheel's own factor in [c_floor, 1] (filtered from `SlipEstimator.step`),
+    # applied by that wheel's drive instead of c; c is then min(scale), kept for the record.
+    scale: list[float] | None = None
 
 
 def _speed_error(v_ref: float, v: float, s: EstimatorSettings) -> float:
@@ -148,7 +152,12 @@ def _proposed(loads: Sequence[float], slipping: Sequence[bool]) -> list[float]:
 _METHODS: dict[str, Callable[[Sequence[float], Sequence[bool]], list[float]]] = {
     "standard": _standard,
     "proposed": _proposed,
+    # Same c_i as eq. (4), but each wheel gets its own (see PER_WHEEL): only the light, fast wheel is
+    # reduced, and the stalled, loaded wheels beside it keep their full torque.
+    "perwheel": _proposed,
 }
+# Methods whose factors are applied wheel by wheel (Estimate.scale) instead of as one global c.
+PER_WHEEL: frozenset[str] = frozenset({"perwheel"})
 
 
 def estimate(v_ref: Sequence[float], v: Sequence[float], tau: Sequence[float], settings: EstimatorSettings) -> Estimate:
@@ -174,7 +183,8 @@ def estimate(v_ref: Sequence[float], v: Sequence[float], tau: Sequence[float], s
         cond1, cond2 = [False] * n, [False] * n
     c_i = _METHODS[s.method](loads, cond2)
     c_raw = min(1.0, max(s.c_floor, min(c_i)))
-    return Estimate(e=e, cond1=cond1, cond2=cond2, c_i=c_i, c_raw=c_raw, c=c_raw)
+    scale = [min(1.0, max(s.c_floor, x)) for x in c_i] if s.method in PER_WHEEL else None
+    return Estimate(e=e, cond1=cond1, cond2=cond2, c_i=c_i, c_raw=c_raw, c=c_raw, scale=scale)
 
 
 class SlipEstimator:
@@ -194,6 +204,7 @@ class SlipEstimator:
         self.dt = dt
         self._alpha = dt / (settings.filter_tau + dt)
         self._c = 1.0
+        self._scale = [1.0] * n if settings.method in PER_WHEEL else None
 
     @property
     def c(self) -> float:
@@ -201,18 +212,30 @@ class SlipEstimator:
 
     def reset(self) -> None:
         self._c = 1.0
+        if self._scale is not None:
+            self._scale = [1.0] * self.n
 
     def step(self, v_ref: Sequence[float], v: Sequence[float], tau: Sequence[float]) -> Estimate:
         if len(v_ref) != self.n:
             raise ValueError(f"expected {self.n} wheels, got {len(v_ref)}")
         raw = estimate(v_ref, v, tau, self.settings)
+        if self._scale is not None and raw.scale is not None:
+            # Per wheel: each wheel's factor follows its own verdict, the same filter as the global c.
+            pairs = zip(self._scale, raw.cond2, raw.scale, strict=True)
+            self._scale = [self._follow(x, slip, target) for x, slip, target in pairs]
+            self._c = min(self._scale)
+            return replace(raw, c=self._c, scale=list(self._scale))
+        self._c = self._follow(self._c, any(raw.cond2), raw.c_raw)
+        return replace(raw, c=self._c)
+
+    def _follow(self, c: float, slipping: bool, target: float) -> float:
+        """One tick of the filter: low-pass toward target while slipping, bounded recovery otherwise."""
         s = self.settings
-        if any(raw.cond2):
-            # Written as a convex combination so that alpha = 1 (filter off) yields c_raw exactly.
-            c = (1.0 - self._alpha) * self._c + self._alpha * raw.c_raw
+        if slipping:
+            # Written as a convex combination so that alpha = 1 (filter off) yields the target exactly.
+            c = (1.0 - self._alpha) * c + self._alpha * target
         elif s.recovery_rate is None:
             c = 1.0
         else:
-            c = self._c + s.recovery_rate * self.dt
-        self._c = min(1.0, max(s.c_floor, c))
-        return replace(raw, c=self._c)
+            c = c + s.recovery_rate * self.dt
+        return min(1.0, max(s.c_floor, c))

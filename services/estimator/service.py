@@ -42,7 +42,14 @@ class EstimatorNode(Node):
         est = self.core.step([r.v_ref for r in reports], [r.v for r in reports], [r.tau for r in reports])
         return {
             "estimate": SlipEstimate(
-                tick=tick, method=self.settings.method, e=est.e, cond1=est.cond1, cond2=est.cond2, c_i=est.c_i, c=est.c
+                tick=tick,
+                method=self.settings.method,
+                e=est.e,
+                cond1=est.cond1,
+                cond2=est.cond2,
+                c_i=est.c_i,
+                c=est.c,
+                scale=est.scale,
             )
         }
 

@@ -42,6 +42,45 @@ def table_md(table: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+GOAL_RATIO = 182 / 125  # the paper's highest-step gain
+GOAL_PEAK, GOAL_MEAN = 0.68, 0.37
+
+
+def goals_md(table: dict[str, dict[str, Any]]) -> list[str]:
+    """The issue's aims, each met or missed by how much, from the table alone."""
+    std = table.get("standard", {}).get("max_step_m")
+    others = {m: r for m, r in table.items() if m != "standard"}
+    lines = ["## Against the goals", ""]
+    if std is not None:
+        off = round(1000 * (std - PAPER["standard"]["max_step_m"]))
+        lines.append(
+            f"- Calibration: the standard's highest step is {_mm(std)}, {off:+.0f} mm from the paper's 125 mm "
+            f"({'within' if abs(off) <= 10 else 'outside'} the +-10 mm band)."
+        )
+    if not others or std is None:
+        return lines
+    best = max(others, key=lambda m: others[m]["max_step_m"] or 0.0)
+    b = others[best]
+    if b["max_step_m"] is None:
+        lines.append(f"- No method other than the standard climbed any height; goal {GOAL_RATIO:.2f}x missed.")
+    else:
+        ratio, want = b["max_step_m"] / std, GOAL_RATIO * std
+        verdict = "met" if ratio >= GOAL_RATIO else f"missed by {1000 * (want - b['max_step_m']):.0f} mm"
+        lines.append(
+            f"- Highest step: best is `{best}`, {_mm(b['max_step_m'])} = {ratio:.2f}x the standard's; "
+            f"goal {GOAL_RATIO:.2f}x ({_mm(want)}): {verdict}."
+        )
+    for m, r in others.items():
+        peak_v = "met" if r["peak_slip"] <= GOAL_PEAK else f"missed by {100 * (r['peak_slip'] - GOAL_PEAK):.0f} points"
+        mean_v = "met" if r["mean_slip"] <= GOAL_MEAN else f"missed by {100 * (r['mean_slip'] - GOAL_MEAN):.0f} points"
+        lines.append(
+            f"- `{m}` on 125 mm: peak slip {_pct(r['peak_slip'])} (goal 68 %: {peak_v}), overall "
+            f"{_pct(r['mean_slip'])} (goal 37 %: {mean_v}); climbed {r['climbed_125mm']}/{r['runs']}; "
+            f"highest step {_mm(r['max_step_m'])}."
+        )
+    return lines
+
+
 def fig3(out: Path, result: dict[str, Any]) -> Path:
     plt = pyplot()
     methods = list(result["table"])
@@ -97,6 +136,8 @@ def write_report(out: Path, result: dict[str, Any]) -> Path:
         table_md(result["table"]),
         "",
         *[f"![{p.stem}]({p.name})" for p in figs],
+        "",
+        *goals_md(result["table"]),
         "",
         "## Run A: 125 mm step",
         "",
