@@ -28,7 +28,7 @@ def inspect_json(rrd: Path) -> dict:
     return json.loads(res.stdout)
 
 
-@pytest.mark.parametrize("method", ["standard", "proposed"])
+@pytest.mark.parametrize("method", ["standard", "proposed", "perwheel"])
 def test_step125_climbs_distributed_equals_inprocess_and_the_recording_agrees(tmp_path, method):
     up_dir, in_dir = tmp_path / "up", tmp_path / "in"
     res = holostep("up", "compose/step125.yaml", "--set", f"estimator.method={method}", "--run-dir", str(up_dir))
@@ -64,7 +64,8 @@ def test_same_seed_twice_is_bit_identical(tmp_path):
     assert hashes[0] == hashes[1]
 
 
-def test_backward_approach_climbs(tmp_path):
+@pytest.mark.parametrize("method", ["standard", "proposed", "perwheel"])
+def test_backward_approach_climbs(tmp_path, method):
     res = holostep(
         "run",
         "compose/step125.yaml",
@@ -72,7 +73,7 @@ def test_backward_approach_climbs(tmp_path):
         "--set",
         "scene.direction=backward",
         "--set",
-        "estimator.method=standard",
+        f"estimator.method={method}",
         "--run-dir",
         str(tmp_path),
     )
