@@ -83,8 +83,7 @@ class RunSummary:
             "ticks": len(ticks),
             "faults": list(self.faults),
             "wheels": [
-                {"name": name, "peak_slip": peaks[i], "mean_slip": means[i]}
-                for i, name in enumerate(self.wheel_names)
+                {"name": name, "peak_slip": peaks[i], "mean_slip": means[i]} for i, name in enumerate(self.wheel_names)
             ],
             "c": {
                 "min": min(cs) if cs else None,
