@@ -75,12 +75,10 @@ def cmd_schemas_export(args: argparse.Namespace) -> int:
 
 def cmd_experiment_paper(args: argparse.Namespace) -> int:
     import json
-    from typing import get_args
 
-    from services.estimator.core import Method
-    from services.experiment.paper import command_line, experiment
+    from services.experiment.paper import METHODS, command_line, experiment
 
-    methods_known = get_args(Method)
+    methods_known = METHODS
     methods = args.methods.split(",") if args.methods else list(methods_known)
     unknown = [m for m in methods if m not in methods_known]
     if unknown:

@@ -19,11 +19,13 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
+from services.estimator.core import Method
 from services.experiment.trials import Trial, compose_for, measure, run_trial
 from stack.compose import load
 
+METHODS: tuple[str, ...] = get_args(Method)  # every estimator method, in the order they are reported
 PAPER = {
     "standard": {"peak_slip": 1.0, "mean_slip": None, "max_step_m": 0.125},
     "proposed": {"peak_slip": 0.68, "mean_slip": 0.37, "max_step_m": 0.182},
