@@ -78,6 +78,11 @@ def goals_md(table: dict[str, dict[str, Any]]) -> list[str]:
             f"{_pct(r['mean_slip'])} (goal 37 %: {mean_v}); climbed {r['climbed_125mm']}/{r['runs']}; "
             f"highest step {_mm(r['max_step_m'])}."
         )
+    lines.append(
+        "- What was tried: the calibration sweep (about 30 vehicle settings, standard only) is in "
+        "docs/vehicle.md, Calibration; the estimator's conditioning and the per-wheel method, with why "
+        "the paper's global c stalls this vehicle, are in docs/estimator.md."
+    )
     return lines
 
 
