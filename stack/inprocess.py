@@ -6,7 +6,6 @@ the inputs it would see on Zenoh; only the transport is gone.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +16,7 @@ from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.compose import Compose
 from stack.gate import TickGate
-from stack.node import Node, Outputs
+from stack.node import Node, Outputs, make_event, output_keys, routed
 from stack.runner import SeqStamper
 from stack.worker import build_node
 
@@ -63,16 +62,12 @@ class Bus:
                     node.on_message(rel, msg, seq)
 
     def publish(self, slot: _Slot, outputs: Outputs) -> None:
-        for name, value in outputs.items():
-            pattern, fields = slot.out_keys[name]
-            for msg in value if isinstance(value, list) else [value]:
-                self.deliver(pattern.format(**{f: getattr(msg, f) for f in fields}) if fields else pattern, msg)
+        for rel, msg in routed(slot.out_keys, outputs):
+            self.deliver(rel, msg)
 
     def emitter(self, node_id: str) -> Callable[..., None]:
         def emit(kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:
-            event = Event(
-                source=node_id, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data
-            )
+            event = make_event(node_id, kind, text, level, tick, **data)
             self.events.append(event)
             if kind == "run.finished" and self.finished is None:
                 self.finished = event
@@ -88,7 +83,7 @@ def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None 
     for service, index, _ in compose.node_ids():
         node = build_node(compose, service, index, run_dir)
         patterns = [(inp.name, inp.key.format(i=index)) for inp in node.inputs]
-        out_keys = {out.name: keys.template(out.key, index) for out in node.outputs}
+        out_keys = output_keys(node)
         slots.append(_Slot(node, TickGate(node.inputs), patterns, out_keys))
     bus = Bus(slots)
     for slot in slots:

@@ -7,7 +7,8 @@ bit for bit.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,8 @@ from typing import Any
 from pydantic import BaseModel
 
 from schemas.base import Message
+from schemas.messages import Event
+from stack import keys
 
 Outputs = dict[str, Message | list[Message]]
 EmitEvent = Callable[..., None]
@@ -95,6 +98,25 @@ class Node:
 
     def close(self) -> None:
         """Release resources; called once on shutdown, in lockstep after the last step."""
+
+
+def make_event(
+    source: str, kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any
+) -> Event:
+    """What `Node.emit` sends, built the same way by both runtimes."""
+    return Event(source=source, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data)
+
+
+def output_keys(node: Node) -> dict[str, tuple[str, tuple[str, ...]]]:
+    return {out.name: keys.template(out.key, node.ctx.index) for out in node.outputs}
+
+
+def routed(out_keys: dict[str, tuple[str, tuple[str, ...]]], outputs: Outputs) -> Iterator[tuple[str, Message]]:
+    """(relative key, message) for each message a step returned, its key filled from its fields."""
+    for name, value in outputs.items():
+        pattern, fields = out_keys[name]
+        for msg in value if isinstance(value, list) else [value]:
+            yield (pattern.format(**{f: getattr(msg, f) for f in fields}) if fields else pattern), msg
 
 
 @dataclass

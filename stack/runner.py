@@ -22,7 +22,7 @@ from schemas.codec import SchemaError, decode, encode, type_of_encoding
 from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.gate import TickGate
-from stack.node import Input, Node, Outputs, Stats
+from stack.node import Input, Node, Outputs, Stats, make_event, output_keys, routed
 
 log = logging.getLogger("holostep.runner")
 
@@ -75,7 +75,7 @@ class NodeRunner:
         self._events: queue.Queue[Event | None] = queue.Queue()
         self._entities: list[Any] = []
         self._watch_lock = threading.Lock()
-        self._out_keys = {out.name: keys.template(out.key, node.ctx.index) for out in node.outputs}
+        self._out_keys = output_keys(node)
         node.emit = self.emit
 
     # ---- wiring -------------------------------------------------------------------------
@@ -151,9 +151,7 @@ class NodeRunner:
 
     # ---- publishing ---------------------------------------------------------------------
     def emit(self, kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:
-        event = Event(
-            source=self.node_id, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data
-        )
+        event = make_event(self.node_id, kind, text, level, tick, **data)
         # Events travel to the launcher and the recorder; the log keeps only what needs a person.
         log.log(logging.WARNING if level in ("warning", "error", "critical") else logging.DEBUG, "%s %s", kind, text)
         self._events.put(event)
@@ -176,11 +174,8 @@ class NodeRunner:
         pub.put(payload, encoding=encoding, attachment=self._stamp(key))
 
     def publish(self, outputs: Outputs) -> None:
-        for name, value in outputs.items():
-            pattern, fields = self._out_keys[name]
-            for msg in value if isinstance(value, list) else [value]:
-                rel = pattern.format(**{f: getattr(msg, f) for f in fields}) if fields else pattern
-                self._put(keys.absolute(self.robot, rel), msg)
+        for rel, msg in routed(self._out_keys, outputs):
+            self._put(keys.absolute(self.robot, rel), msg)
 
     # ---- the loop -----------------------------------------------------------------------
     def run(self) -> None:

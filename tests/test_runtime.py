@@ -38,11 +38,17 @@ def test_lockstep_is_deterministic_and_equals_inprocess(tmp_path):
         assert (run / "logs" / "agent.3.log").stat().st_size > 0
 
 
-def test_sigkill_of_a_replica_stops_everything_within_2s(tmp_path, reap):
-    run = tmp_path / "kill"
+def start_endless_toy(run, reap):
+    """The toy set with no end of its own, started and running."""
     proc = start_holostep("up", TOY, "--set", "plant.ticks=10000000", "--run-dir", str(run))
     reap.append(proc)
     wait_for_line(proc, "run started")
+    return proc
+
+
+def test_sigkill_of_a_replica_stops_everything_within_2s(tmp_path, reap):
+    run = tmp_path / "kill"
+    proc = start_endless_toy(run, reap)
     time.sleep(0.5)
     children = pids(run)
     os.kill(children["agent.3"], signal.SIGKILL)
@@ -58,9 +64,7 @@ def test_sigkill_of_a_replica_stops_everything_within_2s(tmp_path, reap):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_to_the_launcher_leaves_no_orphans(tmp_path, reap, sig):
     run = tmp_path / "sig"
-    proc = start_holostep("up", TOY, "--set", "plant.ticks=10000000", "--run-dir", str(run))
-    reap.append(proc)
-    wait_for_line(proc, "run started")
+    proc = start_endless_toy(run, reap)
     children = pids(run)
     proc.send_signal(sig)
     out, _ = proc.communicate(timeout=15)
@@ -71,9 +75,7 @@ def test_signal_to_the_launcher_leaves_no_orphans(tmp_path, reap, sig):
 
 def test_sigkill_of_the_launcher_takes_the_children_down(tmp_path, reap):
     run = tmp_path / "launcher-kill"
-    proc = start_holostep("up", TOY, "--set", "plant.ticks=10000000", "--run-dir", str(run))
-    reap.append(proc)
-    wait_for_line(proc, "run started")
+    proc = start_endless_toy(run, reap)
     children = pids(run)
     proc.kill()
     proc.wait()

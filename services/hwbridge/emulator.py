@@ -39,7 +39,6 @@ from stack.node import Node, NodeContext
 
 EDS = Path(__file__).with_name("drive.eds")
 SYNC_ID = 0x80
-NMT_OPERATIONAL = 5
 MAX_STEP_S = 0.05  # a late SYNC advances the model at most this much: a stall is not a teleport
 STOPPED_OMEGA = 0.05  # rad/s below which a quick stop has stopped the wheel
 EventSink = Callable[..., None]
