@@ -274,7 +274,7 @@ class HwPlant:
                 raise BridgeError(f"drives not OPERATION ENABLED within {self.s.enable_timeout_s:g} s ({states}){why}")
             self.write(zero)
             time.sleep(self.period)
-        self.t0 = time.monotonic()
+        self.t0 = None  # plant time starts at the first control tick: start-up may take seconds
 
     # ---- the control tick ------------------------------------------------------------------------
     def write(self, torques: Sequence[float]) -> None:
@@ -297,8 +297,11 @@ class HwPlant:
             wheels = [self._wheel(d) for d in self.drives]
             faults, self.faults = self.faults, []
             links = self._link_angles()
+        now = time.monotonic()
+        if self.t0 is None:
+            self.t0 = now
         return PlantSample(
-            t=time.monotonic() - self.t0,
+            t=now - self.t0,
             wheels=wheels,
             body=BodySample(link_angles=links, pitch=0.0, roll=0.0),
             faults=faults,
