@@ -226,6 +226,12 @@ def _rot(axis: Sequence[float], angle: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross's arithmetic for two 3-vectors, term for term (so results are bit-identical),
+    without its axis handling, which cost more than the supervisor's whole tick."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _angles(vehicle: Vehicle, link_angles: Sequence[float] | None) -> list[float]:
     if link_angles is None:
         return [0.0] * len(vehicle.links)
@@ -322,15 +328,16 @@ def wheel_speeds(
     frames = _wheel_frames(vehicle, angles)
     for w, (centre, r) in zip(vehicle.wheels, frames, strict=True):
         p = pitch @ centre
-        vel = v_body + np.cross(w_body, p)
+        vel = v_body + _cross(w_body, p)
         if w.carrier != "body":
             j = vehicle.link_index(w.carrier)
             lk = vehicle.links[j]
             axis = pitch @ np.asarray(lk.axis)
-            vel = vel + rates[j] * np.cross(axis, p - pitch @ np.asarray(lk.pivot))
+            vel = vel + rates[j] * _cross(axis, p - pitch @ np.asarray(lk.pivot))
         dx, dy = w.drive_direction
-        d = pitch @ r @ np.array([dx, dy, 0.0])
-        a = pitch @ r @ np.array([-dy, dx, 0.0])
+        tilt = pitch @ r
+        d = tilt @ np.array([dx, dy, 0.0])
+        a = tilt @ np.array([-dy, dx, 0.0])
         in_plane = vel - float(np.dot(vel, a)) * a
         speed = float(np.linalg.norm(in_plane))
         out.append(math.copysign(speed, float(np.dot(in_plane, d))) if speed > 0.0 else 0.0)
