@@ -4,7 +4,8 @@ in-process composition, measured in one run, alternating, medians of --reps.
 holostep: `holostep up compose/flat.yaml` (sim, 7 drives, estimator, supervisor, recorder: 11
 processes and the launcher's router), timed from "run started" to "run finished" on its console,
 ticks from its summary. raw: bench/raw_twin.py, the same 11 processes and messages per tick
-through a router, no holostep code. in-process: stack.inprocess on the same compose file.
+(telemetry batched the same way, the same Zenoh session mode), no holostep code. in-process:
+stack.inprocess on the same compose file.
 Prints one JSON line per control rate.
 """
 
@@ -27,14 +28,19 @@ ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / "compose/flat.yaml"
 
 
-def sets(control_hz: int, seconds: float) -> list[str]:
-    return [f"rates.control_hz={control_hz}", f"supervisor.duration_s={seconds}", "supervisor.ramp_s=0.2"]
+def sets(control_hz: int, seconds: float, session: str) -> list[str]:
+    return [
+        f"rates.control_hz={control_hz}",
+        f"supervisor.duration_s={seconds}",
+        "supervisor.ramp_s=0.2",
+        f"router.session={session}",
+    ]
 
 
-def holostep_rate(control_hz: int, seconds: float, tmp: Path) -> tuple[float, int]:
+def holostep_rate(control_hz: int, seconds: float, session: str, tmp: Path) -> tuple[float, int]:
     run_dir = tmp / f"up-{control_hz}-{time.monotonic_ns()}"
     cmd = [sys.executable, "-m", "stack.cli", "up", str(COMPOSE), "--run-dir", str(run_dir)]
-    for s in sets(control_hz, seconds):
+    for s in sets(control_hz, seconds, session):
         cmd += ["--set", s]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     started = finished = None
@@ -49,19 +55,21 @@ def holostep_rate(control_hz: int, seconds: float, tmp: Path) -> tuple[float, in
     return summary["ticks"] / (finished - started), round(per_tick)
 
 
-def raw_rate(ticks: int) -> float:
+def raw_rate(ticks: int, session: str, batch: int) -> float:
     import zenoh
 
-    session, endpoint = open_router()
+    router, endpoint = open_router()
     seen: set[str] = set()
-    tok = session.liveliness().declare_subscriber(
+    tok = router.liveliness().declare_subscriber(
         "rawtwin/node/**",
         lambda s: seen.add(str(s.key_expr)) if s.kind == zenoh.SampleKind.PUT else None,
         history=True,
     )
     roles = [("recorder", 0), ("supervisor", 0), ("estimator", 0)] + [("drive", i) for i in range(7)]
     procs = [
-        subprocess.Popen([sys.executable, str(ROOT / "bench/raw_twin.py"), r, str(i), endpoint, str(ticks)])
+        subprocess.Popen(
+            [sys.executable, str(ROOT / "bench/raw_twin.py"), r, str(i), endpoint, str(ticks), session, str(batch)]
+        )
         for r, i in roles
     ]
     try:
@@ -69,7 +77,7 @@ def raw_rate(ticks: int) -> float:
         while len(seen) < len(roles) and time.monotonic() < deadline:
             time.sleep(0.05)
         plant = subprocess.run(
-            [sys.executable, str(ROOT / "bench/raw_twin.py"), "plant", "0", endpoint, str(ticks)],
+            [sys.executable, str(ROOT / "bench/raw_twin.py"), "plant", "0", endpoint, str(ticks), session, str(batch)],
             capture_output=True,
             text=True,
             timeout=600,
@@ -80,12 +88,12 @@ def raw_rate(ticks: int) -> float:
             p.kill()
             p.wait()
         tok.undeclare()
-        session.close()
+        router.close()
     return result["ticks"] / result["seconds"]
 
 
 def inprocess_rate(control_hz: int, seconds: float, tmp: Path) -> float:
-    compose = load(COMPOSE, sets(control_hz, seconds))
+    compose = load(COMPOSE, sets(control_hz, seconds, "client"))
     marks: list[tuple[int, float]] = []
     run_dir = tmp / f"in-{control_hz}-{time.monotonic_ns()}"
     run_dir.mkdir()
@@ -99,15 +107,19 @@ def main() -> None:
     ap.add_argument("--rates", default="1000,200", help="control rates to measure, Hz")
     ap.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per holostep run")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--session", choices=["client", "peer"], help="nodes' Zenoh mode; default: the compose file's")
     args = ap.parse_args()
+    compose = load(COMPOSE)
+    session = args.session or compose.router.session
+    batch = compose.rates.telemetry_ticks
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         for hz in (int(r) for r in args.rates.split(",")):
             hs, raw, inp, per_tick = [], [], [], 0
             for _ in range(args.reps):
-                rate, per_tick = holostep_rate(hz, args.seconds, tmp)
+                rate, per_tick = holostep_rate(hz, args.seconds, session, tmp)
                 hs.append(rate)
-                raw.append(raw_rate(round(hz * args.seconds)))
+                raw.append(raw_rate(round(hz * args.seconds), session, batch))
                 inp.append(inprocess_rate(hz, args.seconds, tmp))
             h, r, i = statistics.median(hs), statistics.median(raw), statistics.median(inp)
             print(
@@ -116,6 +128,8 @@ def main() -> None:
                         "control_hz": hz,
                         "physics_hz": 1000,
                         "processes": 11,
+                        "session": session,
+                        "telemetry_ticks": batch,
                         "messages_per_tick": per_tick,
                         "holostep_ticks_per_s": h,
                         "raw_zenoh_ticks_per_s": r,

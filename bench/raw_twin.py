@@ -1,11 +1,14 @@
 """The raw Zenoh twin of the default process set, for bench/lockstep.py: same processes, same keys,
 the same messages per tick with payloads of the same size, lockstep by the same rules, and no
-holostep code at all (no schemas, no runtime). `python bench/raw_twin.py ROLE INDEX ENDPOINT TICKS`.
+holostep code at all (no schemas, no runtime).
+`python bench/raw_twin.py ROLE INDEX ENDPOINT TICKS SESSION BATCH`.
 
 The bench starts the plant last, once every other role's liveliness token is visible.
 Roles: plant (publishes 7 states and a body state per tick, waits for the 7 commands), drive (state
-of tick k, reference and estimate of k-1 -> command and report), estimator (7 reports -> estimate),
-supervisor (body state -> 7 references and a status), recorder (subscribes to everything).
+of tick k, reference and estimate of k-1 -> command), estimator (7 commands -> estimate),
+supervisor (body state -> 7 references and a status), recorder (takes every role's telemetry
+batch). Like holostep's nodes, every role sends what it published to the recorder in one batch
+every BATCH ticks; SESSION is the Zenoh mode of the roles (client or peer).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import zenoh
 N = 7
 NS = "rawtwin"
 # Payload sizes of the default run's JSON messages (measured from schemas/, rounded).
-SIZES = {"state": 110, "body": 1400, "command": 50, "report": 110, "ref": 50, "estimate": 330, "status": 90}
+SIZES = {"state": 110, "body": 1400, "command": 90, "ref": 50, "estimate": 330, "status": 90}
 
 
 def payload(kind: str, tick: int) -> bytes:
@@ -32,10 +35,12 @@ def tick_of(raw: bytes) -> int:
     return int(raw[8 : raw.index(b",")])
 
 
-def session(endpoint: str) -> zenoh.Session:
+def session(endpoint: str, mode: str) -> zenoh.Session:
     conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    if mode == "peer":
+        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
     conf.insert_json5("scouting/multicast/enabled", "false")
     return zenoh.open(conf)
 
@@ -70,10 +75,31 @@ def publisher(s: zenoh.Session, key: str) -> zenoh.Publisher:
     )
 
 
-def main(role: str, index: int, endpoint: str, ticks: int) -> None:
-    s = session(endpoint)
+class Telemetry:
+    """What a role published, sent to the recorder every `every` ticks as one message."""
+
+    def __init__(self, s: zenoh.Session, name: str, every: int) -> None:
+        self.pub = publisher(s, f"telemetry/{name}")
+        self.every = every
+        self.parts: list[bytes] = []
+        self.ticks = 0
+
+    def put(self, pub: zenoh.Publisher, data: bytes) -> None:
+        pub.put(data)
+        self.parts.append(data)
+
+    def tick(self, final: bool = False) -> None:
+        self.ticks += 1
+        if self.parts and (final or self.ticks % self.every == 0):
+            self.pub.put(b"[" + b",".join(self.parts) + b"]")
+            self.parts = []
+
+
+def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int) -> None:
+    s = session(endpoint, mode)
     gate = Gate()
     subs = []
+    tel = Telemetry(s, role if role != "drive" else f"drive.{index}", batch)
 
     def sub(key: str, name: str) -> None:
         subs.append(s.declare_subscriber(f"{NS}/{key}", gate.callback(name)))
@@ -87,29 +113,31 @@ def main(role: str, index: int, endpoint: str, ticks: int) -> None:
         for k in range(ticks):
             gate.wait([(f"cmd{i}", k - 1) for i in range(N)])
             for p in states:
-                p.put(payload("state", k))
-            body.put(payload("body", k))
+                tel.put(p, payload("state", k))
+            tel.put(body, payload("body", k))
+            tel.tick()
         gate.wait([(f"cmd{i}", ticks - 1) for i in range(N)])
         print(json.dumps({"ticks": ticks, "seconds": time.perf_counter() - t0}), flush=True)
     elif role == "drive":
         sub(f"wheel/{index}/state", "state")
         sub(f"wheel/{index}/ref", "ref")
         sub("slip/estimate", "est")
-        cmd, rep = publisher(s, f"wheel/{index}/command"), publisher(s, f"wheel/{index}/report")
+        cmd = publisher(s, f"wheel/{index}/command")
         token = s.liveliness().declare_token(f"{NS}/node/drive.{index}")
         for k in range(ticks):
             gate.wait([("state", k), ("ref", k - 1), ("est", k - 1)])
-            cmd.put(payload("command", k))
-            rep.put(payload("report", k))
+            tel.put(cmd, payload("command", k))
+            tel.tick()
         token.undeclare()
     elif role == "estimator":
         for i in range(N):
-            sub(f"wheel/{i}/report", f"rep{i}")
+            sub(f"wheel/{i}/command", f"cmd{i}")
         est = publisher(s, "slip/estimate")
         token = s.liveliness().declare_token(f"{NS}/node/estimator")
         for k in range(ticks):
-            gate.wait([(f"rep{i}", k) for i in range(N)])
-            est.put(payload("estimate", k))
+            gate.wait([(f"cmd{i}", k) for i in range(N)])
+            tel.put(est, payload("estimate", k))
+            tel.tick()
         token.undeclare()
     elif role == "supervisor":
         sub("body/state", "body")
@@ -119,8 +147,9 @@ def main(role: str, index: int, endpoint: str, ticks: int) -> None:
         for k in range(ticks):
             gate.wait([("body", k)])
             for p in refs:
-                p.put(payload("ref", k))
-            status.put(payload("status", k))
+                tel.put(p, payload("ref", k))
+            tel.put(status, payload("status", k))
+            tel.tick()
         token.undeclare()
     elif role == "recorder":
         count = [0]
@@ -128,7 +157,7 @@ def main(role: str, index: int, endpoint: str, ticks: int) -> None:
         def on_any(sample: zenoh.Sample) -> None:
             count[0] += 1
 
-        subs.append(s.declare_subscriber(f"{NS}/**", on_any))
+        subs.append(s.declare_subscriber(f"{NS}/telemetry/*", on_any))
         s.liveliness().declare_token(f"{NS}/node/recorder")
         threading.Event().wait()  # until the bench kills us
     time.sleep(0.2)
@@ -136,4 +165,4 @@ def main(role: str, index: int, endpoint: str, ticks: int) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]), sys.argv[3], int(sys.argv[4]))
+    main(sys.argv[1], int(sys.argv[2]), sys.argv[3], int(sys.argv[4]), sys.argv[5], int(sys.argv[6]))

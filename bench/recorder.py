@@ -2,7 +2,8 @@
 
 A real recorder process (stack.worker) behind a real embedded router; this script
 publishes a default run's traffic per tick (7 wheel states, 7 references, 7 commands,
-7 reports, an estimate, a body state with link poses, a status) as fast as it goes,
+an estimate, a body state with link poses, a status) as fast as it goes, in the
+telemetry batches the nodes send (one per node per `rates.telemetry_ticks` ticks),
 with blocking congestion control, so a recorder that falls behind slows the publisher
 instead of losing messages: the publish rate is the rate the recorder keeps up with.
 Then it stops the recorder and reads its summary back: every message counted and 0
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import zenoh
 
-from schemas.codec import encode
+from schemas.codec import encode, encode_batch
 from schemas.messages import (
     BodyState,
     RunInfo,
@@ -31,12 +32,11 @@ from schemas.messages import (
     SupervisorStatus,
     WheelCommand,
     WheelReference,
-    WheelReport,
     WheelState,
 )
 from stack import keys
 from stack.compose import load
-from stack.runner import SeqStamper
+from stack.runner import SEQ, SeqStamper
 from stack.session import open_router
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,8 +48,7 @@ def tick_messages(k: int, t: float) -> list[tuple[str, object]]:
     for i in range(N):
         out.append((f"wheel/{i}/state", WheelState(tick=k, t=t, wheel=i, angle=0.1 * k, omega=1.0, load=0.5)))
         out.append((f"wheel/{i}/ref", WheelReference(tick=k, wheel=i, v_ref=0.25)))
-        out.append((f"wheel/{i}/command", WheelCommand(tick=k, wheel=i, torque=0.5)))
-        out.append((f"wheel/{i}/report", WheelReport(tick=k, wheel=i, v_ref=0.25, v=0.24, tau=0.5, tau_out=0.5)))
+        out.append((f"wheel/{i}/command", WheelCommand(tick=k, wheel=i, torque=0.5, v_ref=0.25, v=0.24, tau=0.5)))
     out.append(
         (
             "slip/estimate",
@@ -78,6 +77,15 @@ def tick_messages(k: int, t: float) -> list[tuple[str, object]]:
     )
     out.append(("supervisor/status", SupervisorStatus(tick=k, t=t, phase="driving", distance=0.01 * k)))
     return out
+
+
+def source_of(rel: str) -> str:
+    """The node that publishes a key in the default set."""
+    if rel.endswith("/command"):
+        return f"drive.{rel.split('/')[1]}"
+    if rel.endswith("/ref") or rel.startswith("supervisor/"):
+        return "supervisor"
+    return "estimator" if rel.startswith("slip/") else "sim"
 
 
 def cpu_ticks(pid: int) -> int:
@@ -119,10 +127,16 @@ def one_rep(ticks: int, workdir: Path) -> dict:
         stamp = SeqStamper()
         pubs: dict[str, zenoh.Publisher] = {}
         payloads = []
+        every = compose.rates.telemetry_ticks
+        pending: dict[str, list] = {}
         for k in range(ticks):
             for rel, msg in tick_messages(k, k / 200):
-                payload, enc = encode(msg)
-                payloads.append((keys.absolute(robot, rel), payload, enc))
+                pending.setdefault(source_of(rel), []).append((rel, stamp(rel), type(msg), encode(msg)[0]))
+            if (k + 1) % every == 0 or k == ticks - 1:
+                for source, entries in pending.items():
+                    payload, enc = encode_batch(source, entries)
+                    payloads.append((keys.absolute(robot, f"{keys.TELEMETRY}/{source}"), payload, enc))
+                pending = {}
         info = RunInfo(run="bench", robot=robot, mode="lockstep", seed=0, control_hz=200, nodes=["recorder"])
         start_payload, start_enc = encode(info)
         session.put(keys.absolute(robot, keys.RUN_START), start_payload, encoding=start_enc)
@@ -133,7 +147,7 @@ def one_rep(ticks: int, workdir: Path) -> dict:
                 pub = pubs[key] = session.declare_publisher(
                     key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
                 )
-            pub.put(payload, encoding=enc, attachment=stamp(key))
+            pub.put(payload, encoding=enc, attachment=SEQ.pack(stamp(key)))
         sent_s = time.perf_counter() - t0
         drained_s = wait_idle(proc.pid) - t0
         proc.send_signal(signal.SIGTERM)
@@ -146,11 +160,13 @@ def one_rep(ticks: int, workdir: Path) -> dict:
         session.close()
     summary = json.loads((run_dir / "summary.json").read_text())
     recorded = sum(v for k, v in summary["messages"].items() if not k.startswith(("event/", "run/")))
+    sent = ticks * len(tick_messages(0, 0.0))
     return {
-        "sent": len(payloads),
+        "sent": sent,
+        "batches": len(payloads),
         "recorded": recorded,
         "gaps": summary["gaps"],
-        "publish_msgs_per_s": len(payloads) / sent_s,
+        "publish_msgs_per_s": sent / sent_s,
         "recorded_msgs_per_s": recorded / drained_s,
         "rrd_bytes": (run_dir / "recording.rrd").stat().st_size,
     }
@@ -158,7 +174,7 @@ def one_rep(ticks: int, workdir: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ticks", type=int, default=2000, help="ticks of traffic per repetition (31 messages each)")
+    ap.add_argument("--ticks", type=int, default=2000, help="ticks of traffic per repetition (24 messages each)")
     ap.add_argument("--reps", type=int, default=3)
     args = ap.parse_args()
     reps = []
@@ -173,6 +189,7 @@ def main() -> None:
                 "ticks": args.ticks,
                 "reps": args.reps,
                 "sent": reps[0]["sent"],
+                "batches": reps[0]["batches"],
                 "all_recorded": all(r["recorded"] == r["sent"] for r in reps),
                 "gaps": max(r["gaps"] for r in reps),
                 "median_publish_msgs_per_s": statistics.median(r["publish_msgs_per_s"] for r in reps),

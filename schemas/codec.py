@@ -6,18 +6,20 @@ string `application/json;holostep.<Type>/<version>` to speak to any node.
 
 from __future__ import annotations
 
+import json
 from typing import TypeVar
 
 import pydantic
 import zenoh
 
 from schemas.base import Message
-from schemas.messages import ALL_TYPES
+from schemas.messages import ALL_TYPES, TelemetryBatch
 
 M = TypeVar("M", bound=Message)
 
 PREFIX = "holostep."
 REGISTRY: dict[str, type[Message]] = {t.TYPE: t for t in ALL_TYPES}
+_TAGS = {f"{t.TYPE}/{t.VERSION}": t for t in ALL_TYPES}
 
 
 class SchemaError(ValueError):
@@ -65,3 +67,36 @@ def type_of_encoding(encoding: zenoh.Encoding | str) -> type[Message]:
     if cls is None or not schema.startswith(PREFIX) or version != str(cls.VERSION):
         raise SchemaError(f"unknown message encoding {text!r}")
     return cls
+
+
+def tag(cls: type[Message]) -> str:
+    """A type's name and version as a batch entry names it: `WheelState/1`."""
+    return f"{cls.TYPE}/{cls.VERSION}"
+
+
+def encode_batch(source: str, entries: list[tuple[str, int, type[Message], bytes]]) -> tuple[bytes, zenoh.Encoding]:
+    """A TelemetryBatch spliced from payloads already encoded for their own keys, so nothing is
+    serialized twice; the bytes are exactly what `TelemetryBatch` validates."""
+    parts = [
+        b'[%s,%d,"%s",%s]' % (json.dumps(key).encode(), seq, tag(cls).encode(), body) for key, seq, cls, body in entries
+    ]
+    payload = b'{"source":' + json.dumps(source).encode() + b',"entries":[' + b",".join(parts) + b"]}"
+    return payload, _ENCODINGS[TelemetryBatch]
+
+
+def decode_batch(payload: bytes, encoding: zenoh.Encoding | str) -> tuple[list[tuple[str, int, Message]], list[str]]:
+    """The batch's messages, each validated as its own type, and why any entry was refused: one
+    bad entry costs that entry, not its neighbours."""
+    batch = decode(payload, encoding, TelemetryBatch)
+    good, bad = [], []
+    for key, seq, name, data in batch.entries:
+        cls = _TAGS.get(name)
+        if cls is None or cls is TelemetryBatch:
+            bad.append(f"{key}: unknown entry type {name!r}")
+            continue
+        try:
+            good.append((key, seq, cls.model_validate(data)))
+        except pydantic.ValidationError as exc:
+            first = exc.errors()[0]
+            bad.append(f"{key}: {cls.TYPE}: {'.'.join(str(p) for p in first['loc']) or 'payload'}: {first['msg']}")
+    return good, bad

@@ -29,20 +29,16 @@ class WheelReference(Ticked):
 
 
 class WheelCommand(Ticked):
+    """The drive's torque for its wheel and, in the same message, what its loop saw: the plant
+    and the estimator read one delivery per agent per tick instead of a command and a report."""
+
     TYPE = "WheelCommand"
-    VERSION = 1
+    VERSION = 2
     wheel: int = Field(ge=0, description="wheel index")
-    torque: float = Field(description="torque command, N m")
-
-
-class WheelReport(Ticked):
-    TYPE = "WheelReport"
-    VERSION = 1
-    wheel: int = Field(ge=0, description="wheel index")
+    torque: float = Field(description="torque command sent to the motor, c * tau, N m")
     v_ref: float = Field(description="rim speed reference the loop used, m/s")
     v: float = Field(description="measured rim speed r*omega, m/s")
     tau: float = Field(description="velocity loop output before slip scaling (the paper's load tau_i), N m")
-    tau_out: float = Field(description="torque sent to the motor, c * tau, N m")
 
 
 class SlipEstimate(Ticked):
@@ -119,11 +115,22 @@ class RunInfo(Message):
     nodes: list[str] = Field(description="node ids of the run")
 
 
+class TelemetryBatch(Message):
+    """Several ticks of one node's outputs in one delivery to the recorder, which would otherwise
+    take every per-tick message a second time (CPU per delivery is what limits a lockstep run)."""
+
+    TYPE = "TelemetryBatch"
+    VERSION = 1
+    source: str = Field(description="node id that published the entries")
+    entries: list[tuple[str, int, str, dict[str, Any]]] = Field(
+        description="(key relative to the namespace, per-key sequence number, 'Type/version', message), in order"
+    )
+
+
 ALL_TYPES: tuple[type[Message], ...] = (
     WheelState,
     WheelReference,
     WheelCommand,
-    WheelReport,
     SlipEstimate,
     BodyState,
     BodyCommand,
@@ -131,4 +138,5 @@ ALL_TYPES: tuple[type[Message], ...] = (
     Event,
     EStop,
     RunInfo,
+    TelemetryBatch,
 )

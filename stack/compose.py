@@ -51,6 +51,9 @@ class Router(Strict):
 class Rates(Strict):
     control_hz: float = Field(200.0, gt=0, le=10000)
     physics_hz: float = Field(1000.0, gt=0, le=100000)
+    telemetry_ticks: int = Field(
+        10, ge=1, le=1000, description="ticks of each node's outputs batched into one message to the recorder"
+    )
 
 
 class Timeouts(Strict):

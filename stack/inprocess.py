@@ -43,27 +43,38 @@ class InprocessResult:
 
 
 class Bus:
+    """Zenoh's routing without Zenoh: a node's outputs reach the inputs whose patterns match and
+    every telemetry watcher; other keys (events, run/start) reach the watchers that name them."""
+
     def __init__(self, slots: list[_Slot]) -> None:
         self.slots = slots
-        self.watchers = [s.node for s in slots if s.node.watch is not None]
+        self.telemetry_watchers = [s.node for s in slots if s.node.watches_telemetry]
         self.stamp = SeqStamper()
         self.events: list[Event] = []
         self.finished: Event | None = None
+        # a key's matching inputs and watchers, matched once: pattern matching per message was
+        # the largest cost of an in-process run
+        self._routes: dict[str, tuple[list[tuple[TickGate, str]], list[Node]]] = {}
 
-    def deliver(self, rel: str, msg: Message) -> None:
-        for slot in self.slots:
-            for name, pattern in slot.patterns:
-                if keys.matches(pattern, rel):
-                    slot.gate.offer(name, rel, msg)
-        if self.watchers:
-            seq = int.from_bytes(self.stamp(rel), "little")
-            for node in self.watchers:
-                if keys.matches(node.watch, rel):
-                    node.on_message(rel, msg, seq)
+    def _route(self, rel: str) -> tuple[list[tuple[TickGate, str]], list[Node]]:
+        route = self._routes.get(rel)
+        if route is None:
+            inputs = [(s.gate, name) for s in self.slots for name, pattern in s.patterns if keys.matches(pattern, rel)]
+            watchers = [s.node for s in self.slots if any(keys.matches(p, rel) for p in s.node.watch)]
+            route = self._routes[rel] = (inputs, watchers)
+        return route
+
+    def deliver(self, rel: str, msg: Message, output: bool = False) -> None:
+        inputs, watchers = self._route(rel)
+        for gate, name in inputs:
+            gate.offer(name, rel, msg)
+        seq = self.stamp(rel)
+        for node in (self.telemetry_watchers + watchers) if output else watchers:
+            node.on_message(rel, msg, seq)
 
     def publish(self, slot: _Slot, outputs: Outputs) -> None:
         for rel, msg in routed(slot.out_keys, outputs):
-            self.deliver(rel, msg)
+            self.deliver(rel, msg, output=True)
 
     def emitter(self, node_id: str) -> Callable[..., None]:
         def emit(kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:

@@ -45,6 +45,7 @@ def _match(pat: list[str], key: list[str]) -> bool:
 NODE_TOKENS = "node"
 EVENTS = "event"
 RUN_START = "run/start"
+TELEMETRY = "telemetry"  # telemetry/{node}: batches of a node's outputs for the recorder
 
 
 def template(pattern: str, index: int) -> tuple[str, tuple[str, ...]]:

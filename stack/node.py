@@ -74,7 +74,8 @@ class Node:
 
     inputs: list[Input]
     outputs: list[Output]
-    watch: str | None = None  # a pattern of keys to observe as they come (the recorder)
+    watch: tuple[str, ...] = ()  # key patterns to observe as they come: events, operator keys
+    watches_telemetry: bool = False  # also observe every node's outputs (on Zenoh: in batches)
     watches_liveliness: bool = False  # get on_liveliness for every node of the run
 
     def __init__(self, ctx: NodeContext) -> None:
@@ -91,7 +92,8 @@ class Node:
         return {}
 
     def on_message(self, key: str, msg: Message, seq: int | None) -> None:
-        """Called for every message on `watch` keys, with the publisher's per-key sequence number."""
+        """Called for every message on `watch` keys and, if `watches_telemetry`, every output of every
+        node, with the publisher's per-key sequence number."""
 
     def on_liveliness(self, node_id: str, alive: bool) -> None:
         """A node's liveliness token appeared or vanished (crash, hang past the lease, shutdown)."""

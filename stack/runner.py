@@ -1,7 +1,9 @@
 """A Node on Zenoh: subscriptions, publishers, liveliness, the tick loop, shutdown.
 
 Lockstep traffic uses reliable delivery with blocking congestion control: with
-`drop`, one lost message stalls the whole run.
+`drop`, one lost message stalls the whole run. Outputs go to the nodes that take them
+tick by tick, and to the recorder in batches of `telemetry_ticks` ticks: CPU per delivered
+message is what limits a run, and the recorder need not see a tick as it happens.
 """
 
 from __future__ import annotations
@@ -18,10 +20,11 @@ from typing import Any
 import zenoh
 
 from schemas.base import Message
-from schemas.codec import SchemaError, decode, encode, type_of_encoding
+from schemas.codec import SchemaError, decode, decode_batch, encode, encode_batch, type_of_encoding
 from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.gate import TickGate
+from stack.latency import LoopLatency
 from stack.node import Input, Node, Outputs, Stats, make_event, output_keys, routed
 
 log = logging.getLogger("holostep.runner")
@@ -39,10 +42,10 @@ class SeqStamper:
     def __init__(self) -> None:
         self._next: dict[str, int] = {}
 
-    def __call__(self, key: str) -> bytes:
+    def __call__(self, key: str) -> int:
         n = self._next.get(key, 0)
         self._next[key] = n + 1
-        return SEQ.pack(n)
+        return n
 
 
 class NodeRunner:
@@ -55,6 +58,7 @@ class NodeRunner:
         control_hz: float,
         timeout_s: float,
         first_timeout_s: float,
+        telemetry_ticks: int = 1,
     ) -> None:
         self.node = node
         self.session = session
@@ -70,12 +74,21 @@ class NodeRunner:
         self.stop = threading.Event()
         self.started = threading.Event()
         self.triggered = 0
+        self.waiting_for: int | None = None  # lockstep: the tick the loop waits on
         self._stamp = SeqStamper()
+        self.telemetry_ticks = telemetry_ticks
+        self._telemetry: list[tuple[str, int, type[Message], bytes]] = []
+        self._telemetry_lock = threading.Lock()  # steps and a fault's safe outputs may come from two threads
+        self._unflushed_steps = 0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._events: queue.Queue[Event | None] = queue.Queue()
         self._entities: list[Any] = []
         self._watch_lock = threading.Lock()
         self._out_keys = output_keys(node)
+        fan_in = [inp for inp in node.inputs if inp.count > 1]
+        clocked = mode == "realtime" and not any(inp.trigger for inp in node.inputs)
+        # the plant in realtime: how long until every reply to its tick is back
+        self.loop = LoopLatency(fan_in[0].count, self.period) if clocked and fan_in else None
         node.emit = self.emit
 
     # ---- wiring -------------------------------------------------------------------------
@@ -84,9 +97,12 @@ class NodeRunner:
         for inp in self.node.inputs:
             key = keys.absolute(self.robot, inp.key.format(i=self.node.ctx.index))
             self._entities.append(self.session.declare_subscriber(key, self._on_input(inp)))
-        if self.node.watch is not None:
-            key = keys.absolute(self.robot, self.node.watch)
+        for pattern in self.node.watch:
+            key = keys.absolute(self.robot, pattern)
             self._entities.append(self.session.declare_subscriber(key, self._on_watch))
+        if self.node.watches_telemetry:
+            key = keys.absolute(self.robot, f"{keys.TELEMETRY}/*")
+            self._entities.append(self.session.declare_subscriber(key, self._on_telemetry))
         self._entities.append(
             self.session.declare_subscriber(keys.absolute(self.robot, keys.RUN_START), self._on_start)
         )
@@ -107,9 +123,13 @@ class NodeRunner:
                 self._reject(key, str(exc))
                 return
             with self.cond:
+                if self.loop is not None and inp.count > 1:
+                    self.loop.arrived(msg.tick, time.perf_counter())
                 if self.gate.offer(inp.name, key, msg):
                     self.triggered += 1
-                self.cond.notify_all()
+                    self.cond.notify()
+                elif self.waiting_for is not None and self.gate.ready(self.waiting_for):
+                    self.cond.notify()  # one wake-up per tick, when its set is complete
 
         return callback
 
@@ -125,6 +145,19 @@ class NodeRunner:
         seq = SEQ.unpack(raw)[0] if len(raw) == SEQ.size else None
         with self._watch_lock:  # Zenoh may call back from several threads; observers need not be thread-safe
             self.node.on_message(keys.relative(self.robot, key), msg, seq)
+
+    def _on_telemetry(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            entries, refused = decode_batch(sample.payload.to_bytes(), sample.encoding)
+        except SchemaError as exc:
+            self._reject(key, str(exc))
+            return
+        for why in refused:
+            self._reject(key, why)
+        with self._watch_lock:
+            for rel, seq, msg in entries:
+                self.node.on_message(rel, msg, seq)
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         node_id = str(sample.key_expr).rsplit("/", 1)[-1]
@@ -161,7 +194,7 @@ class NodeRunner:
         while (event := self._events.get()) is not None:
             self._put(key, event)
 
-    def _put(self, key: str, msg: Message) -> None:
+    def _publisher(self, key: str) -> zenoh.Publisher:
         pub = self._publishers.get(key)
         if pub is None:
             pub = self.session.declare_publisher(
@@ -170,12 +203,31 @@ class NodeRunner:
                 reliability=zenoh.Reliability.RELIABLE,
             )
             self._publishers[key] = pub
-        payload, encoding = encode(msg)
-        pub.put(payload, encoding=encoding, attachment=self._stamp(key))
+        return pub
 
-    def publish(self, outputs: Outputs) -> None:
-        for rel, msg in routed(self._out_keys, outputs):
-            self._put(keys.absolute(self.robot, rel), msg)
+    def _put(self, key: str, msg: Message) -> tuple[bytes, int]:
+        payload, encoding = encode(msg)
+        seq = self._stamp(key)
+        self._publisher(key).put(payload, encoding=encoding, attachment=SEQ.pack(seq))
+        return payload, seq
+
+    def publish(self, outputs: Outputs, flush: bool = False) -> None:
+        with self._telemetry_lock:
+            for rel, msg in routed(self._out_keys, outputs):
+                payload, seq = self._put(keys.absolute(self.robot, rel), msg)
+                self._telemetry.append((rel, seq, type(msg), payload))
+            self._unflushed_steps += 1
+            if flush or self._unflushed_steps >= self.telemetry_ticks:
+                self._flush_telemetry()
+
+    def _flush_telemetry(self) -> None:
+        self._unflushed_steps = 0
+        if not self._telemetry:
+            return
+        key = keys.absolute(self.robot, f"{keys.TELEMETRY}/{self.node_id}")
+        payload, encoding = encode_batch(self.node_id, self._telemetry)
+        self._telemetry = []
+        self._publisher(key).put(payload, encoding=encoding, attachment=SEQ.pack(self._stamp(key)))
 
     # ---- the loop -----------------------------------------------------------------------
     def run(self) -> None:
@@ -205,6 +257,7 @@ class NodeRunner:
         in the safe state; the launcher decides the run's fate, the node never hangs silently."""
         deadline = time.monotonic() + (self.first_timeout_s if k == 0 else self.timeout_s)
         with self.cond:
+            self.waiting_for = k
             while not self.gate.ready(k):
                 left = deadline - time.monotonic()
                 if self.stop.is_set():
@@ -227,7 +280,7 @@ class NodeRunner:
         self.stats.faults += 1
         reason = f"tick {k}: no {', '.join(missing)} within {self.timeout_s:g} s"
         self.emit("fault.timeout", reason, level="critical", tick=k, missing=missing)
-        self.publish(self.node.on_fault(k, reason))
+        self.publish(self.node.on_fault(k, reason), flush=True)  # the recording shows the safe state now
 
     def _run_realtime(self) -> None:
         """Triggered nodes step on their trigger and carry its tick, so a fan-in downstream can
@@ -253,7 +306,11 @@ class NodeRunner:
                 if self.stop.is_set():
                     return
                 inputs = self.gate.latest()
-            self.publish(self.node.step(k, inputs))
+            outputs = self.node.step(k, inputs)
+            if self.loop is not None:
+                with self.cond:  # before the puts: a reply may be back before the last put returns
+                    self.loop.sent_at(k, time.perf_counter())
+            self.publish(outputs)
             self.stats.steps += 1
             if not has_trigger:
                 k += 1
@@ -276,6 +333,8 @@ class NodeRunner:
 
     def close(self) -> None:
         self.node.close()
+        with self._telemetry_lock:
+            self._flush_telemetry()
         self.emit("node.stopped", "", steps=self.stats.steps, rejected=self.stats.rejected, faults=self.stats.faults)
         self._events.put(None)
         self._event_thread.join(timeout=2.0)

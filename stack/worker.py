@@ -36,6 +36,16 @@ def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Nod
     return module.build(ctx)
 
 
+def write_stats(run_dir: Path, runner: NodeRunner) -> None:
+    """`<run-dir>/stats/<node>.json`: what a bench or a post-mortem reads without the recording."""
+    stats = runner.stats
+    data = {"steps": stats.steps, "rejected": stats.rejected, "faults": stats.faults}
+    if runner.loop is not None:
+        data["loop_latency"] = runner.loop.summary()
+    (run_dir / "stats").mkdir(exist_ok=True)
+    (run_dir / "stats" / f"{runner.node_id}.json").write_text(json.dumps(data, indent=2) + "\n")
+
+
 def main(argv: list[str]) -> int:
     run_dir, service, index = Path(argv[0]), argv[1], int(argv[2])
     compose = Compose.model_validate_json((run_dir / "compose.json").read_text())
@@ -52,6 +62,7 @@ def main(argv: list[str]) -> int:
         control_hz=compose.rates.control_hz,
         timeout_s=compose.timeouts.lockstep_s,
         first_timeout_s=compose.timeouts.first_tick_s,
+        telemetry_ticks=compose.rates.telemetry_ticks,
     )
     runner.install_signals()
     runner.declare()
@@ -72,6 +83,7 @@ def main(argv: list[str]) -> int:
     finally:
         runner.close()
         session.close()
+        write_stats(run_dir, runner)
         rejected = sum(runner.stats.rejected.values())
         log.info(
             "stopped after %d steps, %d rejected inputs, %d faults", runner.stats.steps, rejected, runner.stats.faults

@@ -35,7 +35,11 @@ class StandinDrive(Node):
                 omega=state.omega,
                 t=state.t,
             )
-        return {"command": WheelCommand(tick=tick, wheel=self.ctx.index, torque=self.ctx.settings.torque)}
+        return {
+            "command": WheelCommand(
+                tick=tick, wheel=self.ctx.index, torque=self.ctx.settings.torque, v_ref=0.0, v=0.0, tau=0.0
+            )
+        }
 
 
 def build(ctx: NodeContext) -> Node:

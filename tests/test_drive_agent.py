@@ -33,22 +33,22 @@ def inputs(omega=0.0, v_ref=0.25, est=None, tick=5):
 def test_report_carries_rim_speeds_and_the_scaled_torque(tmp_path):
     a = agent(tmp_path)
     out = a.step(5, inputs(omega=2.0, est=estimate(0.5)))
-    rep, cmd = out["report"], out["command"]
-    assert rep.v == pytest.approx(2.0 * a.radius) and rep.v_ref == 0.25
-    assert rep.tau > 0 and rep.tau_out == pytest.approx(0.5 * rep.tau) and cmd.torque == rep.tau_out
+    cmd = out["command"]
+    assert cmd.v == pytest.approx(2.0 * a.radius) and cmd.v_ref == 0.25
+    assert cmd.tau > 0 and cmd.torque == pytest.approx(0.5 * cmd.tau)
     assert cmd.wheel == 2 and cmd.tick == 5
 
 
 def test_a_per_wheel_scale_overrides_the_global_c(tmp_path):
     a = agent(tmp_path)
     out = a.step(5, inputs(est=estimate(0.5, scale=[1, 1, 0.25, 1, 1, 1, 1])))
-    assert out["report"].tau_out == pytest.approx(0.25 * out["report"].tau)
+    assert out["command"].torque == pytest.approx(0.25 * out["command"].tau)
 
 
 def test_torque_limit_comes_from_the_vehicle(tmp_path):
     a = agent(tmp_path)
     out = a.step(5, inputs(omega=-50.0, v_ref=2.0))
-    assert out["report"].tau == pytest.approx(a.controller.settings.torque_limit)
+    assert out["command"].tau == pytest.approx(a.controller.settings.torque_limit)
 
 
 @pytest.mark.parametrize("missing", ["state", "ref"])
@@ -58,7 +58,7 @@ def test_stale_inputs_mean_zero_torque(tmp_path, missing):
     data = inputs(omega=0.0, tick=6)
     data[missing] = None
     out = a.step(6, data)
-    assert out["command"].torque == 0.0 and out["report"].tau_out == 0.0
+    assert out["command"].torque == 0.0 and out["command"].tau == 0.0
 
 
 def test_fault_action_is_zero_torque(tmp_path):

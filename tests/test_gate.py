@@ -8,7 +8,7 @@ from stack.node import Input
 
 
 def cmd(tick, wheel, torque=0.0):
-    return WheelCommand(tick=tick, wheel=wheel, torque=torque)
+    return WheelCommand(tick=tick, wheel=wheel, torque=torque, v_ref=0.0, v=0.0, tau=torque)
 
 
 def test_fan_in_waits_for_every_replica_and_orders_by_index():

@@ -104,7 +104,7 @@ def test_malformed_payloads_are_rejected_counted_and_the_node_keeps_stepping(tmp
             finished.append(event)
 
     sub = session.declare_subscriber("holostep/toy/event/**", on_event)
-    good_cmd, cmd_enc = encode(WheelCommand(tick=0, wheel=3, torque=1.0))
+    good_cmd, cmd_enc = encode(WheelCommand(tick=0, wheel=3, torque=1.0, v_ref=0.0, v=0.0, tau=1.0))
     bad = [
         (b"{not json", "application/json;holostep.WheelState/1"),
         (b'{"tick": 1}', "application/json;holostep.WheelState/1"),

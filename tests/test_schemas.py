@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from schemas.codec import SchemaError, decode, encode, encoding_of, type_of_encoding
+from schemas.codec import SchemaError, decode, decode_batch, encode, encode_batch, encoding_of, type_of_encoding
 from schemas.export import JSON_DIR, rendered
 from schemas.messages import ALL_TYPES, WheelCommand, WheelState
 
@@ -46,6 +46,8 @@ def _strategy(ann: Any, info=None):
         return st.sampled_from(args)
     if origin is list:
         return st.lists(_strategy(args[0]), max_size=8)
+    if origin is tuple:
+        return st.tuples(*[_strategy(a) for a in args])
     if origin is dict:
         return st.dictionaries(st.text(max_size=6), JSON_SCALAR, max_size=4)
     if ann is bool:
@@ -115,3 +117,19 @@ def test_unknown_encoding_is_refused():
     with pytest.raises(SchemaError):
         type_of_encoding("application/json;holostep.Nope/1")
     assert type_of_encoding(encoding_of(WheelCommand)) is WheelCommand
+
+
+def test_a_telemetry_batch_carries_each_message_typed_and_refuses_bad_entries_alone():
+    good = WheelState(tick=3, t=0.015, wheel=2, angle=0.5, omega=1.0, load=0.2)
+    cmd = WheelCommand(tick=3, wheel=2, torque=0.1, v_ref=0.25, v=0.2, tau=0.2)
+    payload, enc = encode_batch(
+        "sim", [("wheel/2/state", 7, WheelState, encode(good)[0]), ("wheel/2/command", 8, WheelCommand, encode(cmd)[0])]
+    )
+    entries, refused = decode_batch(payload, enc)
+    assert entries == [("wheel/2/state", 7, good), ("wheel/2/command", 8, cmd)] and refused == []
+    bad = payload.replace(b'"omega":1.0', b'"omega":"fast"').replace(b"WheelCommand/2", b"WheelCommand/1")
+    entries, refused = decode_batch(bad, enc)
+    assert entries == [] and len(refused) == 2
+    assert "omega" in refused[0] and "unknown entry type" in refused[1]
+    with pytest.raises(SchemaError):
+        decode_batch(payload[:-5], enc)

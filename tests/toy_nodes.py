@@ -62,10 +62,19 @@ class ToyAgent(Node):
         state = inputs["state"]
         gain = inputs["gain"].c if inputs["gain"] is not None else 1.0
         target = math.sin(0.01 * tick + self.ctx.index)
-        return {"command": WheelCommand(tick=tick, wheel=self.ctx.index, torque=4.0 * gain * (target - state.angle))}
+        return {
+            "command": WheelCommand(
+                tick=tick,
+                wheel=self.ctx.index,
+                torque=(tau := 4.0 * gain * (target - state.angle)),
+                v_ref=0.0,
+                v=0.0,
+                tau=tau,
+            )
+        }
 
     def on_fault(self, tick: int, reason: str) -> dict[str, Any]:
-        return {"command": WheelCommand(tick=tick, wheel=self.ctx.index, torque=0.0)}
+        return {"command": WheelCommand(tick=tick, wheel=self.ctx.index, torque=0.0, v_ref=0.0, v=0.0, tau=0.0)}
 
 
 class ToyMixer(Node):

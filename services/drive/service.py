@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from schemas.messages import SlipEstimate, WheelCommand, WheelReference, WheelReport, WheelState
+from schemas.messages import SlipEstimate, WheelCommand, WheelReference, WheelState
 from services.drive.controller import ControllerSettings, WheelController
 from services.vehicle import load_vehicle
 from stack.node import Input, Node, NodeContext, Output
@@ -36,10 +36,7 @@ class DriveAgent(Node):
             Input("ref", WheelReference, "wheel/{i}/ref", delay=1, max_age=age),
             Input("estimate", SlipEstimate, "slip/estimate", delay=1, max_age=age),
         ]
-        self.outputs = [
-            Output("command", WheelCommand, "wheel/{i}/command"),
-            Output("report", WheelReport, "wheel/{i}/report"),
-        ]
+        self.outputs = [Output("command", WheelCommand, "wheel/{i}/command")]
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
         state: WheelState | None = inputs["state"]
@@ -49,10 +46,7 @@ class DriveAgent(Node):
         v = self.radius * state.omega
         v_ref = ref.v_ref if ref is not None else 0.0
         out = self.controller.step(v_ref, v, self._factor(inputs["estimate"]))
-        return {
-            "command": WheelCommand(tick=tick, wheel=self.wheel, torque=out.tau_out),
-            "report": WheelReport(tick=tick, wheel=self.wheel, v_ref=v_ref, v=v, tau=out.tau, tau_out=out.tau_out),
-        }
+        return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=out.tau_out, v_ref=v_ref, v=v, tau=out.tau)}
 
     def _factor(self, est: SlipEstimate | None) -> float:
         """The estimator's c (eq. 5); a per-wheel method may send its own factor per wheel."""
@@ -65,10 +59,7 @@ class DriveAgent(Node):
     def _zero(self, tick: int, state: WheelState | None) -> dict[str, Any]:
         self.controller.reset()
         v = self.radius * state.omega if state is not None else 0.0
-        return {
-            "command": WheelCommand(tick=tick, wheel=self.wheel, torque=0.0),
-            "report": WheelReport(tick=tick, wheel=self.wheel, v_ref=0.0, v=v, tau=0.0, tau_out=0.0),
-        }
+        return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=0.0, v_ref=0.0, v=v, tau=0.0)}
 
     def on_fault(self, tick: int, reason: str) -> dict[str, Any]:
         return self._zero(tick, None)

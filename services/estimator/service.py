@@ -1,4 +1,5 @@
-"""The central slip estimator: every wheel's report of a tick in, one factor c out."""
+"""The central slip estimator: every wheel's command of a tick (it carries the loop's report) in,
+one factor c out."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ from typing import Any, Literal
 
 from pydantic import ConfigDict
 
-from schemas.messages import SlipEstimate, WheelReport
+from schemas.messages import SlipEstimate, WheelCommand
 from services.estimator.core import EstimatorSettings, SlipEstimator
 from services.vehicle import load_vehicle
 from stack.node import Input, Node, NodeContext, Output
@@ -32,11 +33,11 @@ class EstimatorNode(Node):
         self.settings = ctx.settings.core()
         self.core = SlipEstimator(self.settings, n, 1.0 / ctx.compose.rates.control_hz)
         age = 3.0 / ctx.compose.rates.control_hz
-        self.inputs = [Input("reports", WheelReport, "wheel/*/report", count=n, trigger=True, max_age=age)]
+        self.inputs = [Input("reports", WheelCommand, "wheel/*/command", count=n, trigger=True, max_age=age)]
         self.outputs = [Output("estimate", SlipEstimate, "slip/estimate")]
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
-        reports: list[WheelReport] | None = inputs["reports"]
+        reports: list[WheelCommand] | None = inputs["reports"]
         if reports is None:
             return {}  # realtime: no complete, fresh set of reports; the drives' deadman covers it
         est = self.core.step([r.v_ref for r in reports], [r.v for r in reports], [r.tau for r in reports])

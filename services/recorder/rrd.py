@@ -1,7 +1,7 @@
 """Messages to Rerun archetypes, one `.rrd` per run, with a default layout saved in it.
 
-Time series are buffered and sent with `send_columns` in batches: one log call per
-scalar per tick would cost more CPU than the whole control loop.
+Time series and link poses are buffered and sent with `send_columns` in batches: one log
+call per scalar or pose per tick would cost more CPU than the whole control loop.
 """
 
 from __future__ import annotations
@@ -59,12 +59,22 @@ class Series:
         self.values: list[float] = []
 
 
+class Poses:
+    """Poses of one link waiting for the next send_columns: x, y, z, qx, qy, qz, qw per row."""
+
+    def __init__(self) -> None:
+        self.ticks: list[int] = []
+        self.times: list[float] = []
+        self.rows: list[list[float]] = []
+
+
 class RrdWriter:
     def __init__(self, path: Path, run: str, vehicle: Vehicle, scene: dict) -> None:
         self.vehicle = vehicle
         self.rec = rr.RecordingStream("holostep", recording_id=run)
         self.rec.save(path, default_blueprint=blueprint(len(vehicle.wheels)))
         self.series: dict[str, Series] = {}
+        self.poses_of: dict[str, Poses] = {}
         self.rows = 0
         self.track: list[list[float]] = []
         self.next_track_t = 0.0
@@ -122,13 +132,17 @@ class RrdWriter:
             self.flush()
 
     def poses(self, names: list[str], tick: int, t: float, poses: list[list[float]]) -> None:
-        self._time(tick, t)
         for j, (name, p) in enumerate(zip(names, poses, strict=False)):
-            self.rec.log(
-                f"world/vehicle/{j}_{name}",
-                rr.Transform3D(translation=p[:3], quaternion=rr.Quaternion(xyzw=p[3:7])),
-            )
+            entity = f"world/vehicle/{j}_{name}"
+            buf = self.poses_of.get(entity)
+            if buf is None:
+                buf = self.poses_of[entity] = Poses()
+            buf.ticks.append(tick)
+            buf.times.append(t)
+            buf.rows.append(p)
+            self.rows += 1
         if t + 1e-9 >= self.next_track_t:
+            self._time(tick, t)
             self.track.append(list(poses[0][:3]))
             self.next_track_t += TRACK_EVERY_S
             self.rec.log("world/track", rr.Points3D(self.track, radii=[0.01], colors=[[220, 40, 40]]))
@@ -147,16 +161,32 @@ class RrdWriter:
                 continue
             self.rec.send_columns(
                 entity,
-                indexes=[
-                    rr.TimeColumn("tick", sequence=np.asarray(s.ticks, dtype=np.int64)),
-                    rr.TimeColumn("sim_time", duration=np.asarray(s.times, dtype=np.float64)),
-                ],
+                indexes=self._indexes(s.ticks, s.times),
                 columns=rr.Scalars.columns(scalars=np.asarray(s.values, dtype=np.float64)),
             )
             s.ticks.clear()
             s.times.clear()
             s.values.clear()
+        for entity, buf in self.poses_of.items():
+            if not buf.ticks:
+                continue
+            rows = np.asarray(buf.rows, dtype=np.float64)
+            self.rec.send_columns(
+                entity,
+                indexes=self._indexes(buf.ticks, buf.times),
+                columns=rr.Transform3D.columns(translation=rows[:, :3], quaternion=rows[:, 3:7]),
+            )
+            buf.ticks.clear()
+            buf.times.clear()
+            buf.rows.clear()
         self.rows = 0
+
+    @staticmethod
+    def _indexes(ticks: list[int], times: list[float]) -> list[rr.TimeColumn]:
+        return [
+            rr.TimeColumn("tick", sequence=np.asarray(ticks, dtype=np.int64)),
+            rr.TimeColumn("sim_time", duration=np.asarray(times, dtype=np.float64)),
+        ]
 
     def close(self) -> None:
         self.flush()

@@ -20,12 +20,13 @@ from schemas.messages import (
     RunInfo,
     SlipEstimate,
     SupervisorStatus,
-    WheelReport,
+    WheelCommand,
     WheelState,
 )
 from services.recorder.rrd import RrdWriter
 from services.recorder.summary import RunSummary, dumps, render
 from services.vehicle import load_vehicle
+from stack import keys
 from stack.node import Node, NodeContext
 
 RECORDING = "recording.rrd"
@@ -37,7 +38,8 @@ class Settings(BaseModel):
 
 
 class Recorder(Node):
-    watch = "**"
+    watch = (f"{keys.EVENTS}/*", keys.RUN_START, "estop", "body/command")
+    watches_telemetry = True
 
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
@@ -78,10 +80,10 @@ class Recorder(Node):
         for leaf, value in (("angle", m.angle), ("omega", m.omega), ("load", m.load)):
             w.scalar(f"wheels/{m.wheel}/{leaf}", m.tick, m.t, value)
 
-    def _report(self, key: str, m: WheelReport) -> None:
+    def _command(self, key: str, m: WheelCommand) -> None:
         t = m.tick * self.dt
-        for leaf in ("v_ref", "v", "tau", "tau_out"):
-            self.writer.scalar(f"wheels/{m.wheel}/{leaf}", m.tick, t, getattr(m, leaf))
+        for leaf, value in (("v_ref", m.v_ref), ("v", m.v), ("tau", m.tau), ("tau_out", m.torque)):
+            self.writer.scalar(f"wheels/{m.wheel}/{leaf}", m.tick, t, value)
 
     def _estimate(self, key: str, m: SlipEstimate) -> None:
         self.summary.estimate(m.tick, m.c)
@@ -131,7 +133,7 @@ class Recorder(Node):
 
     _handlers: dict[type, Any] = {
         WheelState: _wheel_state,
-        WheelReport: _report,
+        WheelCommand: _command,
         SlipEstimate: _estimate,
         BodyState: _body,
         SupervisorStatus: _status,

@@ -1,0 +1,51 @@
+"""Realtime loop latency of the whole default set: from the plant publishing a tick to every drive
+command for that tick arriving back at the plant, p50 / p99 / max, and missed deadlines (a tick
+whose commands were not all back within one control period, or never came).
+
+`holostep up compose/flat.yaml --set mode=realtime` at each rate for --seconds of wall time; the
+plant's runner measures each tick (stack/latency.py) and writes `stats/sim.json` in the run dir,
+which this script reads. Prints one JSON line per rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPOSE = ROOT / "compose/flat.yaml"
+
+
+def one_run(hz: int, seconds: float, run_dir: Path) -> dict:
+    sets = [
+        "mode=realtime",
+        f"rates.control_hz={hz}",
+        f"supervisor.duration_s={seconds}",
+        "supervisor.ramp_s=0.2",
+    ]
+    cmd = [sys.executable, "-m", "stack.cli", "up", str(COMPOSE), "--run-dir", str(run_dir)]
+    for s in sets:
+        cmd += ["--set", s]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=seconds + 120)
+    if proc.returncode != 0:
+        raise SystemExit(f"holostep up exited {proc.returncode}:\n{proc.stdout[-2000:]}")
+    stats = json.loads((run_dir / "stats" / "sim.json").read_text())
+    return {"control_hz": hz, "seconds": seconds, **stats["loop_latency"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rates", default="200,500", help="control rates, Hz")
+    ap.add_argument("--seconds", type=float, default=60.0, help="wall-clock seconds per run")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        for hz in (int(r) for r in args.rates.split(",")):
+            print(json.dumps(one_run(hz, args.seconds, Path(tmp) / f"rt-{hz}")), flush=True)
+
+
+if __name__ == "__main__":
+    main()
