@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from stack.compose import ComposeError, load
+from stack.security import SecurityError
 
 EXIT_USAGE = 2
 
@@ -24,10 +25,28 @@ def _run_dir(arg: str | None, name: str) -> Path:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
+    from stack import hosts
     from stack.launcher import Launcher
 
-    compose = load(args.file, args.set or [])
-    return Launcher(compose, _run_dir(args.run_dir, compose.name)).run()
+    sets = [*(args.set or []), *(["router.secure=true"] if getattr(args, "secure", False) else [])]
+    compose = load(args.file, sets)
+    host = getattr(args, "host", None)
+    certs = Path(args.certs).resolve() if getattr(args, "certs", None) else None
+    hosts.check(compose, host, certs)
+    return Launcher(compose, _run_dir(args.run_dir, compose.name), host=host, certs=certs).run()
+
+
+def cmd_certs(args: argparse.Namespace) -> int:
+    from stack import certs
+
+    try:
+        written = certs.make(Path(args.dir), certs.parse_hosts(args.hosts))
+    except certs.CertsError as exc:
+        print(f"holostep: certs: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    for path in written:
+        print(path)
+    return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -171,6 +190,13 @@ def parser() -> argparse.ArgumentParser:
 
     up = sub.add_parser("up", help="launch a process set from a compose file")
     launch_args(up)
+    up.add_argument(
+        "--secure",
+        action="store_true",
+        help="a user and password per node, a default-deny access control made from what each node declares",
+    )
+    up.add_argument("--host", help="start only this host's services (compose router.hosts) and meet the others")
+    up.add_argument("--certs", help="holostep certs directory: TLS with mTLS between hosts under --secure")
     up.set_defaults(func=cmd_up)
 
     run = sub.add_parser("run", help="run a compose file; --inprocess composes every node in one process")
@@ -210,6 +236,11 @@ def parser() -> argparse.ArgumentParser:
     insp.add_argument("--view", action="store_true", help="open the recording in the Rerun viewer")
     insp.set_defaults(func=cmd_inspect)
 
+    certs_p = sub.add_parser("certs", help="a CA and a certificate per host, for --secure links between hosts")
+    certs_p.add_argument("dir", help="where ca.pem, HOST.pem, HOST.key and routers.secret go (kept private)")
+    certs_p.add_argument("hosts", nargs="+", metavar="HOST=ADDRESS", help="e.g. plant=10.0.0.1 control=10.0.0.2")
+    certs_p.set_defaults(func=cmd_certs)
+
     estop = sub.add_parser("estop", help="send an e-stop to a running robot")
     estop.add_argument("--robot", required=True, help="robot name (the namespace holostep/<robot>)")
     estop.add_argument(
@@ -230,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.path.insert(0, os.getcwd())  # compose files name modules of the project they live in, as python -m would
     try:
         return args.func(args)
-    except ComposeError as exc:
+    except (ComposeError, SecurityError) as exc:
         print(f"holostep: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

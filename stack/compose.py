@@ -46,6 +46,21 @@ class Router(Strict):
         "client", description="nodes' zenoh mode: clients of the router, or peers that link to each other"
     )
     multicast: bool = Field(False, description="multicast scouting; off so runs on one network stay apart")
+    secure: bool = Field(False, description="usrpwd per node and a default-deny ACL from the nodes' declarations")
+    hosts: dict[str, str] = Field(
+        default_factory=dict,
+        description="host name -> the endpoint its router listens on for the other hosts, e.g. tcp/10.0.0.1:7447",
+    )
+
+    @pydantic.model_validator(mode="after")
+    def _secure_needs_own_router(self) -> Router:
+        if self.secure and not self.embedded:
+            raise ValueError("secure needs embedded: true (the launcher writes the router's access control)")
+        if self.secure and self.session == "peer":
+            raise ValueError("secure needs session: client (peers link to each other past the router's ACL)")
+        if self.hosts and not self.embedded:
+            raise ValueError("hosts needs embedded: true (each host's launcher opens its own router)")
+        return self
 
 
 class Rates(Strict):
@@ -72,6 +87,19 @@ class Compose(Strict):
     scene: dict[str, Any] = Field(default_factory=dict)
     services: dict[str, Service] = Field(min_length=1)
     source: str = Field("", description="the file this was loaded from (set by the loader)")
+
+    @pydantic.model_validator(mode="after")
+    def _hosts_known(self) -> Compose:
+        if self.router.hosts:
+            for name, svc in self.services.items():
+                if svc.host not in self.router.hosts:
+                    known = ", ".join(self.router.hosts)
+                    raise ValueError(f"services.{name}.host {svc.host!r} is not in router.hosts ({known})")
+        return self
+
+    def primary_host(self) -> str | None:
+        """The host of the first-listed service (the recorder): its launcher starts the run."""
+        return next(iter(self.services.values())).host if self.router.hosts else None
 
     @property
     def robot_name(self) -> str:

@@ -23,11 +23,11 @@ import zenoh
 
 from schemas.codec import SchemaError, decode, encode
 from schemas.messages import Event, RunInfo
-from stack import keys
+from stack import hosts, keys, security
 from stack.compose import Compose
 from stack.session import open_client, open_router
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 POLL_S = 0.02
 
 
@@ -58,8 +58,22 @@ class Child:
 
 
 class Launcher:
-    def __init__(self, compose: Compose, run_dir: Path, echo: Callable[[str], None] = echo_line) -> None:
+    def __init__(
+        self,
+        compose: Compose,
+        run_dir: Path,
+        echo: Callable[[str], None] = echo_line,
+        host: str | None = None,
+        certs: Path | None = None,
+    ) -> None:
+        """`host`: start only that host's services (compose `router.hosts`); None: all of them here.
+        `certs`: the `holostep certs` directory, for TLS between hosts under `router.secure`."""
         self.compose = compose
+        self.host = host
+        self.certs = certs
+        self.secure = compose.router.secure
+        self.session: zenoh.Session | None = None
+        self.subs: list = []
         self.run_dir = run_dir
         self.echo = echo
         self.robot = compose.robot_name
@@ -77,24 +91,21 @@ class Launcher:
         (self.run_dir / "logs").mkdir(exist_ok=True)
         (self.run_dir / "compose.json").write_text(self.compose.model_dump_json(indent=2))
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        session, endpoints = self._open_session()
-        (self.run_dir / "router.json").write_text(json.dumps({"endpoints": endpoints}, indent=2))
-        subs = [
-            session.declare_subscriber(keys.absolute(self.robot, f"{keys.EVENTS}/**"), self._on_event),
-            session.liveliness().declare_subscriber(
-                keys.absolute(self.robot, f"{keys.NODE_TOKENS}/**"), self._on_token, history=True
-            ),
-        ]
         try:
-            self.echo(f"holostep: router {', '.join(endpoints)}, run dir {self.run_dir}")
+            if self.secure:
+                peers = hosts.peer_passwords(self.compose, self.host, self.certs)
+                security.write_credentials(self.run_dir, [n for _, _, n in self._local_nodes()], peers)
+            else:
+                self._open()  # under --secure the router opens once the nodes have declared their keys
             if self._start_in_order():
-                self._start(session)
+                self._start()
                 self._monitor()
         finally:
             self._stop_all()
-            for sub in subs:
+            for sub in self.subs:
                 sub.undeclare()
-            session.close()
+            if self.session is not None:
+                self.session.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)
         code, why = self.outcome or (EXIT_FAILED, "stopped")
@@ -104,12 +115,36 @@ class Launcher:
             self.echo(summary.read_text().rstrip())
         return code
 
-    def _open_session(self) -> tuple[zenoh.Session, list[str]]:
+    def _local_nodes(self) -> list[tuple[str, int, str]]:
+        return [n for n in self.compose.node_ids() if self._is_local(n[0])]
+
+    def _is_local(self, service: str) -> bool:
+        return self.host is None or self.compose.services[service].host == self.host
+
+    def _open(self, extra: dict | None = None) -> None:
+        """The router (or a client of an external one), router.json for the workers, and the
+        launcher's own subscribers: every node's events and liveliness token."""
         router = self.compose.router
+        links = hosts.router_links(self.compose, self.host, self.certs)
         if router.embedded:
-            session, endpoint = open_router(router.port)
-            return session, [endpoint]
-        return open_client(router.endpoints), list(router.endpoints)
+            self.session, endpoint = open_router(
+                router.port, {**links.extra, **(extra or {})}, links.listen, links.connect
+            )
+            endpoints = [endpoint]
+        else:
+            self.session, endpoints = open_client(router.endpoints), list(router.endpoints)
+        tmp = self.run_dir / ".router.json"
+        tmp.write_text(json.dumps({"endpoints": endpoints}, indent=2))
+        tmp.rename(self.run_dir / "router.json")  # workers may be polling for it: never half a file
+        self.subs = [
+            self.session.declare_subscriber(keys.absolute(self.robot, f"{keys.EVENTS}/**"), self._on_event),
+            self.session.liveliness().declare_subscriber(
+                keys.absolute(self.robot, f"{keys.NODE_TOKENS}/**"), self._on_token, history=True
+            ),
+        ]
+        where = f" (host {self.host}: {', '.join(links.listen + links.connect)})" if self.host else ""
+        secure = ", secure" if self.secure else ""
+        self.echo(f"holostep: router {', '.join(endpoints)}{where}{secure}, run dir {self.run_dir}")
 
     def _spawn(self, service: str, index: int, node_id: str, restarts: int = 0) -> None:
         log = (self.run_dir / "logs" / f"{node_id}.log").open("ab")
@@ -147,12 +182,40 @@ class Launcher:
         for service, index, node_id in self.compose.node_ids():
             waves.setdefault(service, []).append((index, node_id))
         for service, members in waves.items():
-            for index, node_id in members:
-                self._spawn(service, index, node_id)
-            self._write_pids()
-            if not self._wait_ready({node_id for _, node_id in members}, deadline):
+            ids = {node_id for _, node_id in members}
+            if self._is_local(service):
+                for index, node_id in members:
+                    self._spawn(service, index, node_id)
+                self._write_pids()
+            if self.session is None:  # --secure: built and declared now, joined once the router is up
+                if self._is_local(service) and not self._wait_declared(ids, deadline):
+                    return False
+            elif not self._wait_ready(ids, deadline):  # another host's service: its tokens, through the routers
                 return False
+        if self.session is None:
+            local = [n for _, _, n in self._local_nodes()]
+            decls = security.read_declarations(self.run_dir, local) or {}
+            try:
+                security.check_outputs(decls)
+            except security.SecurityError as exc:
+                self._finish(EXIT_USAGE, str(exc))
+                return False
+            others = [h for h in self.compose.router.hosts if h != self.host] if self.host else []
+            self._open(security.router_config(self.run_dir, security.access_control(self.robot, decls, others)))
+            return self._wait_ready({n for _, _, n in self.compose.node_ids()}, deadline)
         return True
+
+    def _wait_declared(self, want: set[str], deadline: float) -> bool:
+        while self.outcome is None:
+            if security.read_declarations(self.run_dir, sorted(want)) is not None:
+                return True
+            if self._check_children():
+                return False
+            if time.monotonic() > deadline:
+                self._finish(EXIT_FAILED, f"not declared within {self.compose.timeouts.ready_s:g} s: {sorted(want)}")
+                return False
+            time.sleep(POLL_S)
+        return False
 
     def _wait_ready(self, want: set[str], deadline: float) -> bool:
         while self.outcome is None:
@@ -168,19 +231,25 @@ class Launcher:
             time.sleep(POLL_S)
         return False
 
-    def _start(self, session: zenoh.Session) -> None:
+    def _start(self) -> None:
+        """The launcher of the primary host (the first service's), or the only one, starts the run;
+        the others have seen every node's token as well and now watch the run until it ends."""
+        nodes = [n for _, _, n in self.compose.node_ids()]
+        self.running = True
+        if self.host is not None and self.host != self.compose.primary_host():
+            self.echo(f"holostep: all {len(nodes)} nodes ready; host {self.compose.primary_host()} starts the run")
+            return
         info = RunInfo(
             run=self.run_dir.name,
             robot=self.robot,
             mode=self.compose.mode,
             seed=self.compose.seed,
             control_hz=self.compose.rates.control_hz,
-            nodes=list(self.children),
+            nodes=nodes,
         )
         payload, encoding = encode(info)
-        session.put(keys.absolute(self.robot, keys.RUN_START), payload, encoding=encoding)
-        self.running = True
-        self.echo(f"holostep: all {len(self.children)} nodes ready; run started ({self.compose.mode})")
+        self.session.put(keys.absolute(self.robot, keys.RUN_START), payload, encoding=encoding)
+        self.echo(f"holostep: all {len(nodes)} nodes ready; run started ({self.compose.mode})")
 
     # ---- watch --------------------------------------------------------------------------
     def _on_token(self, sample: zenoh.Sample) -> None:
@@ -255,7 +324,7 @@ class Launcher:
         and stopped together; then the first-listed one, the recorder, so it sees everything.
         Waiting for each service in turn cost over 2 s on a loaded machine."""
         children = list(self.children.values())
-        first = children[0].service if children else None
+        first = next(iter(self.compose.services))  # on another host, nothing here is stopped last
         self._stop([c for c in reversed(children) if c.service != first])
         self._stop([c for c in children if c.service == first])
         for thread in self.log_threads:

@@ -4,16 +4,26 @@ from __future__ import annotations
 
 import json
 import socket
+from typing import Any
 
 import zenoh
 
 
-def config(mode: str, connect: list[str] = (), listen: list[str] = (), multicast: bool = False) -> zenoh.Config:
+def config(
+    mode: str,
+    connect: list[str] = (),
+    listen: list[str] = (),
+    multicast: bool = False,
+    extra: dict[str, Any] | None = None,
+) -> zenoh.Config:
+    """`extra`: more settings by path (`transport/auth/usrpwd/user`, `access_control`), as --secure needs."""
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    for path, value in (extra or {}).items():
+        conf.insert_json5(path, json.dumps(value))
     return conf
 
 
@@ -23,19 +33,26 @@ def free_loopback_port() -> int:
         return s.getsockname()[1]
 
 
-def open_router(port: int | None = None) -> tuple[zenoh.Session, str]:
-    """An embedded router: the launcher's own Python session in router mode."""
+def open_router(
+    port: int | None = None,
+    extra: dict[str, Any] | None = None,
+    listen: list[str] = (),
+    connect: list[str] = (),
+) -> tuple[zenoh.Session, str]:
+    """An embedded router: the launcher's own Python session in router mode. Its nodes reach it
+    on a loopback endpoint (returned); `listen`/`connect` add links to other hosts' routers."""
     endpoint = f"tcp/127.0.0.1:{port or free_loopback_port()}"
-    return zenoh.open(config("router", listen=[endpoint])), endpoint
+    conf = config("router", connect=connect, listen=[endpoint, *listen], extra=extra)
+    return zenoh.open(conf), endpoint
 
 
 def open_client(endpoints: list[str]) -> zenoh.Session:
     return zenoh.open(config("client", connect=endpoints))
 
 
-def open_node(mode: str, endpoints: list[str], multicast: bool) -> zenoh.Session:
+def open_node(mode: str, endpoints: list[str], multicast: bool, extra: dict[str, Any] | None = None) -> zenoh.Session:
     """A node's session: a client of the run's router, or a peer that also listens on a free
     loopback port so that the other peers, told of it by the router, link to it directly."""
     if mode == "client":
-        return zenoh.open(config("client", connect=endpoints, multicast=multicast))
-    return zenoh.open(config("peer", connect=endpoints, listen=["tcp/127.0.0.1:0"], multicast=multicast))
+        return zenoh.open(config("client", connect=endpoints, multicast=multicast, extra=extra))
+    return zenoh.open(config("peer", connect=endpoints, listen=["tcp/127.0.0.1:0"], multicast=multicast, extra=extra))

@@ -11,9 +11,10 @@ import json
 import logging
 import os
 import sys
+import time
 from pathlib import Path
 
-from stack import logs
+from stack import logs, security
 from stack.compose import Compose
 from stack.node import Node, NodeContext
 from stack.runner import NodeRunner
@@ -36,14 +37,30 @@ def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Nod
     return module.build(ctx)
 
 
+def _router_endpoints(run_dir: Path, timeout_s: float) -> list[str]:
+    """router.json is there from the start, except under --secure, where the router opens
+    once every node has declared its keys."""
+    path = run_dir / "router.json"
+    deadline = time.monotonic() + timeout_s
+    while not path.is_file():
+        if time.monotonic() > deadline:
+            raise SystemExit(f"no {path} within {timeout_s:g} s")
+        time.sleep(0.02)
+    return json.loads(path.read_text())["endpoints"]
+
+
 def main(argv: list[str]) -> int:
     run_dir, service, index = Path(argv[0]), argv[1], int(argv[2])
     compose = Compose.model_validate_json((run_dir / "compose.json").read_text())
-    endpoints = json.loads((run_dir / "router.json").read_text())["endpoints"]
     replicas = compose.services[service].replicas
     logs.setup(service if replicas == 1 else f"{service}.{index}")
     node = build_node(compose, service, index, run_dir)
-    session = open_node(compose.router.session, endpoints, compose.router.multicast)
+    extra = None
+    if compose.router.secure:  # the router's ACL is made from what the built nodes declare
+        security.write_declaration(run_dir, node)
+        extra = security.client_config(run_dir, node.ctx.node_id)
+    endpoints = _router_endpoints(run_dir, compose.timeouts.ready_s)
+    session = open_node(compose.router.session, endpoints, compose.router.multicast, extra)
     runner = NodeRunner(
         node,
         session,

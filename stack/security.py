@@ -1,0 +1,229 @@
+"""`holostep up --secure`: who may say what on the run's router.
+
+Each node authenticates to the router with its own Zenoh user (usrpwd: its node id and a
+password made for this run), and the router's access control, generated here, lets it
+do exactly what its Node declares and nothing more: put its outputs and its events,
+subscribe to its inputs and to `run/start`, declare its liveliness token; the recorder
+(`watch`) subscribes to the whole namespace, the supervisor (`watches_liveliness`) sees
+every token. Anything else is denied, and a session without a valid user and password
+cannot open at all.
+
+The rules come from the nodes' own declarations, not a table of keys, so a service that
+changes its keys stays runnable. Each worker writes what its built node declares
+(`secure/decl/<node>.json`) before it opens a session, and the launcher opens the router
+once every node has. The ownership the issue asks for (only the plant puts states, only
+drive i puts `wheel/{i}/command`, only the supervisor puts references) then holds
+because no two nodes may declare intersecting outputs: `check_outputs` refuses that.
+
+Threat model: someone who can reach the router over the network. Processes of the same
+OS user can read the run dir (the credentials are mode 0600 for other users).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import os
+import secrets
+import string
+from pathlib import Path
+from typing import Any
+
+from stack import keys
+
+SECURE_DIR = "secure"
+USERS = "users.txt"
+ACL_FILE = "acl.json"
+PEER_SECRET = "routers.secret"  # in a certs dir: the routers of one deployment derive their passwords from it
+
+
+class SecurityError(Exception):
+    """A set that cannot be secured as declared (overlapping outputs, missing certificates): exit 2."""
+
+
+# ---- declarations -----------------------------------------------------------------------
+def pattern(key: str, index: int) -> str:
+    """A declared key with {i} filled and any other placeholder (filled per message) as one chunk."""
+    filled = key.replace("{i}", str(index))
+    out = []
+    for literal, field, _, _ in string.Formatter().parse(filled):
+        out.append(literal)
+        if field is not None:
+            out.append("*")
+    return "".join(out)
+
+
+def declaration(node: Any) -> dict[str, Any]:
+    """What a built node declares, as relative key patterns: the input to its ACL."""
+    index = node.ctx.index
+    return {
+        "node": node.ctx.node_id,
+        "subscribe": sorted({pattern(i.key, index) for i in node.inputs} | ({node.watch} if node.watch else set())),
+        "put": sorted({pattern(o.key, index) for o in node.outputs}),
+        "liveliness": bool(node.watches_liveliness),
+    }
+
+
+def write_declaration(run_dir: Path, node: Any) -> None:
+    folder = run_dir / SECURE_DIR / "decl"
+    folder.mkdir(parents=True, exist_ok=True)
+    decl = declaration(node)
+    tmp = folder / f".{decl['node']}.json"
+    tmp.write_text(json.dumps(decl, indent=2))
+    tmp.rename(folder / f"{decl['node']}.json")  # atomic: the launcher never reads half a file
+
+
+def read_declarations(run_dir: Path, node_ids: list[str]) -> dict[str, dict[str, Any]] | None:
+    """Every node's declaration, or None while some are still missing."""
+    folder = run_dir / SECURE_DIR / "decl"
+    paths = {n: folder / f"{n}.json" for n in node_ids}
+    if not all(p.is_file() for p in paths.values()):
+        return None
+    return {n: json.loads(p.read_text()) for n, p in paths.items()}
+
+
+def _intersects(a: str, b: str) -> bool:
+    return keys.matches(a, b) or keys.matches(b, a) or _chunks_intersect(a.split("/"), b.split("/"))
+
+
+def _chunks_intersect(a: list[str], b: list[str]) -> bool:
+    """Two patterns of single-chunk wildcards (`*`) intersect when they agree chunk by chunk."""
+    if "**" in a or "**" in b:
+        return True  # conservative: a multi-chunk wildcard output is refused beside any other
+    return len(a) == len(b) and all(x == y or "*" in (x, y) for x, y in zip(a, b, strict=True))
+
+
+def check_outputs(decls: dict[str, dict[str, Any]]) -> None:
+    """No key may have two owners: that is what makes "only the plant puts states" true."""
+    owned = [(n, k) for n, d in decls.items() for k in d["put"]]
+    for i, (na, ka) in enumerate(owned):
+        for nb, kb in owned[i + 1 :]:
+            if na != nb and _intersects(ka, kb):
+                raise SecurityError(f"--secure: {na} and {nb} both put {ka!r} / {kb!r}; a key needs one owner")
+
+
+# ---- access control ---------------------------------------------------------------------
+def _rule(rid: str, messages: list[str], flow: str, exprs: list[str]) -> dict[str, Any]:
+    return {"id": rid, "messages": messages, "flows": [flow], "permission": "allow", "key_exprs": exprs}
+
+
+def node_rules(robot: str, decl: dict[str, Any], interest: list[str]) -> list[dict[str, Any]]:
+    """The rules of one node's subject. Ingress: what it sends; egress: what the router sends it.
+
+    `interest`: the subscriptions (relative patterns) the node is told of. A Zenoh publisher
+    sends only once it knows of a matching subscriber, and the router filters that news by
+    the subscriber's own pattern (`wheel/*/command`, the recorder's `**`), not by the key put."""
+    node = decl["node"]
+
+    def absolute(rel: list[str]) -> list[str]:
+        return [keys.absolute(robot, k) for k in rel]
+
+    put = absolute([*decl["put"], f"{keys.EVENTS}/{node}"])
+    sub = absolute([*decl["subscribe"], keys.RUN_START])
+    rules = [
+        _rule(f"{node}/put", ["put"], "ingress", put),
+        _rule(f"{node}/interest", ["declare_subscriber"], "egress", absolute(interest)),
+        _rule(f"{node}/sub", ["declare_subscriber"], "ingress", sub),
+        _rule(f"{node}/recv", ["put"], "egress", sub),
+        _rule(f"{node}/token", ["liveliness_token"], "ingress", absolute([f"{keys.NODE_TOKENS}/{node}"])),
+    ]
+    if decl["liveliness"]:
+        tokens = absolute([f"{keys.NODE_TOKENS}/**"])
+        rules.append(_rule(f"{node}/watch", ["declare_liveliness_subscriber"], "ingress", tokens))
+        rules.append(_rule(f"{node}/tokens", ["liveliness_token"], "egress", tokens))
+    return rules
+
+
+ALL_MESSAGES = [
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "reply",
+    "declare_queryable",
+    "liveliness_token",
+    "liveliness_query",
+    "declare_liveliness_subscriber",
+]
+
+
+def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: list[str] = ()) -> dict[str, Any]:
+    """The router's `access_control` section: default deny, one subject and policy per node.
+
+    Other hosts' routers (authenticated by their certificate and their derived password) may
+    carry anything under the run's namespace: each router polices its own nodes."""
+    rules: list[dict[str, Any]] = []
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    subscribed = {k for d in decls.values() for k in d["subscribe"]} | {f"{keys.EVENTS}/**"}  # + the launcher
+    if peer_hosts:
+        subscribed.add("**")  # other hosts' nodes subscribe too; their routers police them
+    for node, decl in decls.items():
+        mine = [*decl["put"], f"{keys.EVENTS}/{node}"]
+        interest = sorted(k for k in subscribed if any(_intersects(k, p) for p in mine)) or [f"{keys.EVENTS}/**"]
+        node_r = node_rules(robot, decl, interest)
+        rules += node_r
+        subjects.append({"id": node, "usernames": [node]})
+        policies.append({"id": node, "rules": [r["id"] for r in node_r], "subjects": [node]})
+    for host in peer_hosts:
+        user = router_user(host)
+        ns = [keys.absolute(robot, "**")]
+        host_r = [_rule(f"{user}/in", ALL_MESSAGES, "ingress", ns), _rule(f"{user}/out", ALL_MESSAGES, "egress", ns)]
+        rules += host_r
+        subjects.append({"id": user, "usernames": [user], "cert_common_names": [host]})
+        policies.append({"id": user, "rules": [r["id"] for r in host_r], "subjects": [user]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+# ---- credentials ------------------------------------------------------------------------
+def _private_dir(path: Path) -> Path:
+    path.mkdir(parents=True, exist_ok=True)
+    os.chmod(path, 0o700)
+    return path
+
+
+def write_credentials(run_dir: Path, node_ids: list[str], peers: dict[str, str] | None = None) -> Path:
+    """One fresh password per node for this run, in the router's usrpwd dictionary (0600).
+    `peers` adds other hosts' routers (user -> password) to the same dictionary."""
+    folder = _private_dir(run_dir / SECURE_DIR)
+    lines = [f"{n}:{secrets.token_urlsafe(24)}" for n in node_ids]
+    lines += [f"{u}:{p}" for u, p in (peers or {}).items()]
+    path = folder / USERS
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    os.chmod(path, 0o600)
+    return path
+
+
+def password(run_dir: Path, user: str) -> str:
+    for line in (run_dir / SECURE_DIR / USERS).read_text().splitlines():
+        name, _, pw = line.partition(":")
+        if name == user:
+            return pw
+    raise SecurityError(f"no credentials for {user} in {run_dir / SECURE_DIR / USERS}")
+
+
+def client_config(run_dir: Path, node_id: str) -> dict[str, Any]:
+    """The usrpwd part of a node's session config."""
+    return {"transport/auth/usrpwd/user": node_id, "transport/auth/usrpwd/password": password(run_dir, node_id)}
+
+
+def router_config(run_dir: Path, acl: dict[str, Any]) -> dict[str, Any]:
+    users = run_dir / SECURE_DIR / USERS
+    (run_dir / SECURE_DIR / ACL_FILE).write_text(json.dumps(acl, indent=2))
+    return {"access_control": acl, "transport/auth/usrpwd/dictionary_file": str(users)}
+
+
+# ---- routers of several hosts -----------------------------------------------------------
+def router_user(host: str) -> str:
+    return f"router.{host}"
+
+
+def router_password(certs: Path, host: str) -> str:
+    """A router's password, derived from the deployment's shared secret: every host computes
+    every other's without a per-run exchange."""
+    secret = (certs / PEER_SECRET).read_bytes()
+    return hmac.new(secret, host.encode(), hashlib.sha256).hexdigest()
+
