@@ -29,6 +29,7 @@ from stack.session import open_client, open_router
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 POLL_S = 0.02
+DRAIN_S = 0.2
 
 
 _echo_lock = threading.Lock()
@@ -80,6 +81,7 @@ class Launcher:
         self.children: dict[str, Child] = {}
         self.alive: set[str] = set()
         self.lost: list[str] = []
+        self.said_stopped: set[str] = set()  # nodes whose last event (node.stopped) the router passed on
         self.outcome: tuple[int, str] | None = None
         self.lock = threading.Lock()
         self.running = False
@@ -269,6 +271,9 @@ class Launcher:
             return
         if event.level in ("warning", "error", "critical") or event.kind in ("run.finished", "progress"):
             self.echo(f"{event.source:>12} ! {event.level} {event.kind} {event.text}")
+        if event.kind == "node.stopped":
+            with self.lock:
+                self.said_stopped.add(event.source)
         if event.kind == "run.finished":
             ok = bool(event.data.get("ok", True))
             self._finish(EXIT_OK if ok else EXIT_FAILED, f"run finished ({'ok' if ok else 'failed'}): {event.text}")
@@ -325,10 +330,24 @@ class Launcher:
         Waiting for each service in turn cost over 2 s on a loaded machine."""
         children = list(self.children.values())
         first = next(iter(self.compose.services))  # on another host, nothing here is stopped last
-        self._stop([c for c in reversed(children) if c.service != first])
+        rest = [c for c in reversed(children) if c.service != first]
+        self._stop(rest)
+        self._drain({c.node_id for c in rest if c.proc.returncode == 0})  # a killed node says nothing
         self._stop([c for c in children if c.service == first])
         for thread in self.log_threads:
             thread.join(timeout=1.0)
+
+    def _drain(self, stopped: set[str]) -> None:
+        """Before the recorder stops: the stopped nodes' last words reached the router (their
+        node.stopped events came back to us), and a moment for the recorder, which hears them
+        from the same router, to take them. Without it a loaded machine lost a run's last ticks."""
+        deadline = time.monotonic() + self.compose.timeouts.stop_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                if stopped <= self.said_stopped:
+                    break
+            time.sleep(POLL_S)
+        time.sleep(DRAIN_S)
 
     def _stop(self, wave: list[Child]) -> None:
         running = [c for c in wave if c.proc.poll() is None]

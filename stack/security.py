@@ -226,4 +226,3 @@ def router_password(certs: Path, host: str) -> str:
     every other's without a per-run exchange."""
     secret = (certs / PEER_SECRET).read_bytes()
     return hmac.new(secret, host.encode(), hashlib.sha256).hexdigest()
-

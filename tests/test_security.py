@@ -1,0 +1,172 @@
+"""`holostep up --secure`: the generated ACL, and a rogue client that tries to drive the wheels.
+
+The rogue is a real Zenoh client on the run's real router, putting well-formed WheelCommand
+messages at full torque on every wheel's command key, ahead of the real ticks so that, if they
+get through, they complete the plant's lockstep set before the drive agents do.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from schemas.codec import encode
+from schemas.messages import WheelCommand
+from stack import keys, security
+from stack.compose import load
+from stack.session import config
+from stack.worker import build_node
+from tests.conftest import holostep, start_holostep
+
+FLAT = "compose/flat.yaml"
+SHORT = ["--set", "supervisor.duration_s=0.5"]
+TORQUE_LIMIT = 3.5  # compose/vehicles/default.yaml motor torque_limit, N m
+
+
+def declarations(tmp_path: Path) -> dict[str, dict]:
+    """What the real services of flat.yaml declare, built as the workers build them."""
+    compose = load(FLAT)
+    decls = {}
+    for service, index, node_id in compose.node_ids():
+        node = build_node(compose, service, index, tmp_path)
+        decls[node_id] = security.declaration(node)
+        node.close()
+    return decls
+
+
+def puts_of(acl: dict, subject: str) -> set[str]:
+    rules = {r["id"]: r for r in acl["rules"]}
+    policy = next(p for p in acl["policies"] if p["subjects"] == [subject])
+    out = set()
+    for rid in policy["rules"]:
+        rule = rules[rid]
+        if rule["messages"] == ["put"] and rule["flows"] == ["ingress"]:
+            out |= {keys.relative("flat", k) for k in rule["key_exprs"]}
+    return out
+
+
+def test_acl_gives_each_node_only_its_own_outputs(tmp_path):
+    acl = security.access_control("flat", declarations(tmp_path))
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    assert puts_of(acl, "sim") == {"wheel/*/state", "body/state", "event/sim"}
+    for i in range(7):
+        assert puts_of(acl, f"drive.{i}") == {f"wheel/{i}/command", f"wheel/{i}/report", f"event/drive.{i}"}
+    assert puts_of(acl, "supervisor") == {"wheel/*/ref", "supervisor/status", "event/supervisor"}
+    assert puts_of(acl, "recorder") == {"event/recorder"}
+    state_owners = [s["id"] for s in acl["subjects"] if "wheel/*/state" in puts_of(acl, s["id"])]
+    assert state_owners == ["sim"]
+    every_subject_has_a_user = all(s.get("usernames") for s in acl["subjects"])
+    assert every_subject_has_a_user  # no wildcard subject: an unknown user matches no policy
+
+
+def test_two_owners_of_one_key_are_refused():
+    decls = {
+        "sim": {"node": "sim", "subscribe": [], "put": ["wheel/*/state"], "liveliness": False},
+        "fake": {"node": "fake", "subscribe": [], "put": ["wheel/2/state"], "liveliness": False},
+    }
+    with pytest.raises(security.SecurityError, match="both put"):
+        security.check_outputs(decls)
+    security.check_outputs({"sim": decls["sim"]})
+
+
+class Rogue(threading.Thread):
+    """Waits for the run's router, then tries to open as nobody, with a wrong password, and as
+    other nodes (the estimator, and drive 0 for the other wheels), and floods wheel commands."""
+
+    def __init__(self, run: Path, secure: bool) -> None:
+        super().__init__(daemon=True)
+        self.dir, self.secure = run, secure
+        self.stop = threading.Event()
+        self.refused: list[str] = []
+        self.opened: list[str] = []
+        self.sent = 0
+
+    def _open(self, endpoint: str, name: str, user: str | None, pw: str | None) -> zenoh.Session | None:
+        extra = {"transport/auth/usrpwd/user": user, "transport/auth/usrpwd/password": pw} if user else None
+        try:
+            session = zenoh.open(config("client", connect=[endpoint], extra=extra))
+        except zenoh.ZError:
+            self.refused.append(name)
+            return None
+        self.opened.append(name)
+        return session
+
+    def run(self) -> None:
+        router = self.run_dir_file("router.json")
+        endpoint = json.loads(router.read_text())["endpoints"][0]
+        attempts = [("plain", None, None), ("wrong-password", "drive.0", "not-the-password")]
+        if self.secure:
+            users = self.dir / security.SECURE_DIR / security.USERS
+            attempts += [(u, u, security.password(self.dir, u)) for u in ("estimator", "drive.0") if users.is_file()]
+        sessions = [s for name, u, p in attempts if (s := self._open(endpoint, name, u, p)) is not None]
+        # as drive.0 it may put wheel/0/command (that is its own key): it attacks the others
+        wheels = {name: [i for i in range(7) if name != f"drive.{i}"] for name in self.opened}
+        pubs = [
+            [(i, s.declare_publisher(keys.absolute("flat", f"wheel/{i}/command"))) for i in wheels[name]]
+            for name, s in zip(self.opened, sessions, strict=True)
+        ]
+        tick = 0
+        while not self.stop.is_set() and pubs:
+            for session_pubs in pubs:
+                for i, pub in session_pubs:
+                    payload, encoding = encode(WheelCommand(tick=tick % 400, wheel=i, torque=TORQUE_LIMIT))
+                    pub.put(payload, encoding=encoding)
+                    self.sent += 1
+            tick += 1
+        for s in sessions:
+            s.close()
+
+    def run_dir_file(self, name: str, timeout: float = 60) -> Path:
+        path = self.dir / name
+        deadline = time.monotonic() + timeout
+        while not path.is_file():
+            assert time.monotonic() < deadline, f"no {path}"
+            time.sleep(0.01)
+        return path
+
+
+def run_with_rogue(run: Path, reap: list, secure: bool) -> tuple[int, dict, Rogue, str]:
+    rogue = Rogue(run, secure)
+    rogue.start()
+    proc = start_holostep("up", FLAT, *SHORT, *(["--secure"] if secure else []), "--run-dir", str(run))
+    reap.append(proc)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        rogue.stop.set()
+        rogue.join(timeout=10)
+    summary = json.loads((run / "summary.json").read_text())
+    return proc.returncode, summary, rogue, out
+
+
+def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
+    clean = holostep("run", FLAT, *SHORT, "--inprocess", "--run-dir", str(tmp_path / "clean"))
+    assert clean.returncode == 0, clean.stderr[-2000:]
+    reference = json.loads((tmp_path / "clean" / "summary.json").read_text())
+
+    rc, secured, rogue, out = run_with_rogue(tmp_path / "secure", reap, secure=True)
+    assert rc == 0, out[-3000:]
+    assert rogue.refused == ["plain", "wrong-password"]
+    assert rogue.opened == ["estimator", "drive.0"]  # authenticated, but not allowed to put these keys
+    assert rogue.sent > 10_000, rogue.sent
+    assert secured["trajectory_hash"] == reference["trajectory_hash"]
+    seen = secured["messages"]
+    for i in range(7):  # a drive agent puts one command and one report per step: any extra command is forged
+        assert seen[f"wheel/{i}/command"] == seen[f"wheel/{i}/report"], (i, seen)
+
+    rc, open_run, rogue, out = run_with_rogue(tmp_path / "open", reap, secure=False)
+    assert "plain" in rogue.opened  # no auth: anyone connects
+    assert rogue.sent > 10_000, rogue.sent
+    seen = open_run["messages"]
+    forged = sum(seen.get(f"wheel/{i}/command", 0) - seen.get(f"wheel/{i}/report", 0) for i in range(7))
+    assert forged > 1000, seen  # the recorder, a subscriber like the plant, got the rogue's commands
+    assert rc != 0 or open_run["trajectory_hash"] != reference["trajectory_hash"]
+    print(
+        f"clean {reference['trajectory_hash']}, secure+rogue {secured['trajectory_hash']} (rc 0), "
+        f"open+rogue {open_run['trajectory_hash']} (rc {rc}, {forged} forged commands recorded, {rogue.sent} sent)"
+    )
