@@ -1,7 +1,8 @@
 """More than one host: which routers link to which, and how, from compose `router.hosts`.
 
 `router.hosts` maps each host name to the endpoint its router listens on for the other
-hosts (`tcp/10.0.0.1:7447`, or `tls/...` under `router.secure`). `holostep up FILE --host
+hosts (`tcp/10.0.0.1:7447`; under `router.secure` the same address is opened as `tls/`,
+with mTLS, unless it is a loopback one). `holostep up FILE --host
 NAME` opens NAME's router on a loopback port for its own nodes and on its `hosts` endpoint
 for the other routers, and connects to the routers of the hosts listed before it: each pair
 of hosts is linked once, by the later-listed one, which retries until the other is up.
@@ -55,8 +56,6 @@ def check(compose: Compose, host: str | None, certs: Path | None) -> None:
         where = f"{compose.source}: router.hosts.{name}: {endpoint!r}"
         if proto not in ("tcp", "tls"):
             raise ComposeError(f"{where}: use tcp/ADDR:PORT or tls/ADDR:PORT")
-        if compose.router.secure and proto != "tls" and not is_loopback(endpoint):
-            raise ComposeError(f"{where}: secure links between hosts are tls/")
         if not compose.router.secure and proto == "tls":
             raise ComposeError(f"{where}: tls/ needs --secure")
     if compose.router.secure:
@@ -67,12 +66,24 @@ def check(compose: Compose, host: str | None, certs: Path | None) -> None:
                 raise ComposeError(f"--certs {certs}: no {need}; make it with holostep certs {certs} {host}=ADDRESS")
 
 
+def link_endpoint(endpoint: str, secure: bool) -> str:
+    """Under --secure a link off the host is TLS: `tcp/10.0.0.1:7447` is opened as `tls/10.0.0.1:7447`,
+    so one file serves both ways of running."""
+    if secure and endpoint.startswith("tcp/") and not is_loopback(endpoint):
+        return "tls/" + endpoint[len("tcp/") :]
+    return endpoint
+
+
 def router_links(compose: Compose, host: str | None, certs: Path | None) -> Links:
     hosts = compose.router.hosts
     if host is None or not hosts:
         return Links()
     names = list(hosts)
-    links = Links(listen=[hosts[host]], connect=[hosts[h] for h in names[: names.index(host)]])
+    secure = compose.router.secure
+    links = Links(
+        listen=[link_endpoint(hosts[host], secure)],
+        connect=[link_endpoint(hosts[h], secure) for h in names[: names.index(host)]],
+    )
     if compose.router.secure and certs is not None:
         tls = "transport/link/tls"
         links.extra = {

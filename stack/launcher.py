@@ -332,7 +332,9 @@ class Launcher:
         first = next(iter(self.compose.services))  # on another host, nothing here is stopped last
         rest = [c for c in reversed(children) if c.service != first]
         self._stop(rest)
-        self._drain({c.node_id for c in rest if c.proc.returncode == 0})  # a killed node says nothing
+        if self._is_local(first):
+            remote = {n for s, _, n in self.compose.node_ids() if not self._is_local(s)}
+            self._drain({c.node_id for c in rest if c.proc.returncode == 0} | remote)  # a killed node says nothing
         self._stop([c for c in children if c.service == first])
         for thread in self.log_threads:
             thread.join(timeout=1.0)

@@ -151,8 +151,9 @@ ALL_MESSAGES = [
 def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: list[str] = ()) -> dict[str, Any]:
     """The router's `access_control` section: default deny, one subject and policy per node.
 
-    Other hosts' routers (authenticated by their certificate and their derived password) may
-    carry anything under the run's namespace: each router polices its own nodes."""
+    Other hosts' routers (authenticated by their certificate, the connecting one also by its
+    derived password) may carry anything under the run's namespace: each router polices its
+    own nodes."""
     rules: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
@@ -171,7 +172,8 @@ def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: lis
         ns = [keys.absolute(robot, "**")]
         host_r = [_rule(f"{user}/in", ALL_MESSAGES, "ingress", ns), _rule(f"{user}/out", ALL_MESSAGES, "egress", ns)]
         rules += host_r
-        subjects.append({"id": user, "usernames": [user], "cert_common_names": [host]})
+        # by certificate only: mTLS proves each side to the other, a password only the connecting one
+        subjects.append({"id": user, "cert_common_names": [host]})
         policies.append({"id": user, "rules": [r["id"] for r in host_r], "subjects": [user]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
 
