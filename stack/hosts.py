@@ -18,6 +18,8 @@ from typing import Any
 from stack.compose import Compose, ComposeError
 from stack.security import PEER_SECRET, router_password, router_user
 
+RETRY_MS = 250
+
 
 @dataclass
 class Links:
@@ -84,9 +86,13 @@ def router_links(compose: Compose, host: str | None, certs: Path | None) -> Link
         listen=[link_endpoint(hosts[host], secure)],
         connect=[link_endpoint(hosts[h], secure) for h in names[: names.index(host)]],
     )
+    # the other router may come up later: retry often (Zenoh's default backoff left a 40 s gap)
+    links.extra = {
+        "connect/retry": {"period_init_ms": RETRY_MS, "period_max_ms": RETRY_MS, "period_increase_factor": 1.0}
+    }
     if compose.router.secure and certs is not None:
         tls = "transport/link/tls"
-        links.extra = {
+        links.extra |= {
             f"{tls}/root_ca_certificate": str(certs / "ca.pem"),
             f"{tls}/listen_certificate": str(certs / f"{host}.pem"),
             f"{tls}/listen_private_key": str(certs / f"{host}.key"),
