@@ -134,12 +134,36 @@ def cmd_experiment_paper(args: argparse.Namespace) -> int:
 
 
 def cmd_estop(args: argparse.Namespace) -> int:
+    import json
+
+    import zenoh
+
     from schemas.codec import encode
     from schemas.messages import EStop
-    from stack import keys
-    from stack.session import open_client
+    from stack import keys, security
+    from stack.session import config
 
-    session = open_client(args.connect)
+    endpoints, login = list(args.connect or []), None
+    if args.run_dir:  # the run's router, and under --secure its operator login
+        run = Path(args.run_dir)
+        try:
+            endpoints += json.loads((run / "router.json").read_text())["endpoints"]
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"holostep: estop --run-dir {run}: no router.json ({exc})", file=sys.stderr)
+            return EXIT_USAGE
+        if (run / security.SECURE_DIR / security.USERS).is_file():
+            login = {
+                "transport/auth/usrpwd/user": security.OPERATOR,
+                "transport/auth/usrpwd/password": security.password(run, security.OPERATOR),
+            }
+    if not endpoints:
+        print("holostep: estop: give --connect ENDPOINT or --run-dir DIR", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        session = zenoh.open(config("client", connect=endpoints, extra=login))
+    except zenoh.ZError as exc:
+        print(f"holostep: estop: no session on {', '.join(endpoints)}: {str(exc).split('!')[0]}", file=sys.stderr)
+        return 1
     try:
         payload, encoding = encode(EStop(source="cli", reason=args.reason))
         session.put(keys.absolute(args.robot, "estop"), payload, encoding=encoding)
@@ -246,10 +270,10 @@ def parser() -> argparse.ArgumentParser:
     estop.add_argument(
         "--connect",
         action="append",
-        required=True,
         metavar="ENDPOINT",
         help="router endpoint, e.g. tcp/127.0.0.1:7447 (see the run dir's router.json)",
     )
+    estop.add_argument("--run-dir", help="the run's dir: its router, and under --secure the operator's login")
     estop.add_argument("--reason", default="operator e-stop")
     estop.set_defaults(func=cmd_estop)
     return p

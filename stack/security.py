@@ -35,6 +35,7 @@ from stack import keys
 SECURE_DIR = "secure"
 USERS = "users.txt"
 ACL_FILE = "acl.json"
+OPERATOR = "operator"  # `holostep estop --run-dir`: may put what nodes listen to and no node puts
 PEER_SECRET = "routers.secret"  # in a certs dir: the routers of one deployment derive their passwords from it
 
 
@@ -167,6 +168,16 @@ def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: lis
         rules += node_r
         subjects.append({"id": node, "usernames": [node]})
         policies.append({"id": node, "rules": [r["id"] for r in node_r], "subjects": [node]})
+    op = operator_keys(decls)
+    if op:
+        ns = [keys.absolute(robot, k) for k in op]
+        op_r = [
+            _rule(f"{OPERATOR}/put", ["put"], "ingress", ns),
+            _rule(f"{OPERATOR}/interest", ["declare_subscriber"], "egress", ns),
+        ]
+        rules += op_r
+        subjects.append({"id": OPERATOR, "usernames": [OPERATOR]})
+        policies.append({"id": OPERATOR, "rules": [r["id"] for r in op_r], "subjects": [OPERATOR]})
     for host in peer_hosts:
         user = router_user(host)
         ns = [keys.absolute(robot, "**")]
@@ -176,6 +187,14 @@ def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: lis
         subjects.append({"id": user, "cert_common_names": [host]})
         policies.append({"id": user, "rules": [r["id"] for r in host_r], "subjects": [user]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+def operator_keys(decls: dict[str, dict[str, Any]]) -> list[str]:
+    """Side inputs that no node of the set puts (the e-stop, an operator's body command): the
+    operator's keys. A subscription of the whole namespace (the recorder's) is not one."""
+    puts = [k for d in decls.values() for k in d["put"]]
+    subs = {k for d in decls.values() for k in d["subscribe"] if "**" not in k}
+    return sorted(k for k in subs if not any(_intersects(k, p) for p in puts))
 
 
 # ---- credentials ------------------------------------------------------------------------
@@ -189,7 +208,7 @@ def write_credentials(run_dir: Path, node_ids: list[str], peers: dict[str, str] 
     """One fresh password per node for this run, in the router's usrpwd dictionary (0600).
     `peers` adds other hosts' routers (user -> password) to the same dictionary."""
     folder = _private_dir(run_dir / SECURE_DIR)
-    lines = [f"{n}:{secrets.token_urlsafe(24)}" for n in node_ids]
+    lines = [f"{n}:{secrets.token_urlsafe(24)}" for n in [*node_ids, OPERATOR]]
     lines += [f"{u}:{p}" for u, p in (peers or {}).items()]
     path = folder / USERS
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -31,6 +32,8 @@ def _ip(*args: str) -> subprocess.CompletedProcess:
 @pytest.fixture
 def namespaces() -> Iterator[dict[str, str]]:
     """host name -> network namespace, with the host's address on its end of a veth pair."""
+    if shutil.which("ip") is None:
+        pytest.skip("no ip command (iproute2) to make network namespaces")
     tag = f"hs{os.getpid() % 100000}"
     ns = {"plant": f"{tag}a", "control": f"{tag}b"}
     made: list[str] = []

@@ -21,7 +21,7 @@ from stack import keys, security
 from stack.compose import load
 from stack.session import config
 from stack.worker import build_node
-from tests.conftest import holostep, start_holostep
+from tests.conftest import holostep, start_holostep, wait_for_line
 
 FLAT = "compose/flat.yaml"
 SHORT = ["--set", "supervisor.duration_s=0.5"]
@@ -58,6 +58,7 @@ def test_acl_gives_each_node_only_its_own_outputs(tmp_path):
         assert puts_of(acl, f"drive.{i}") == {f"wheel/{i}/command", f"wheel/{i}/report", f"event/drive.{i}"}
     assert puts_of(acl, "supervisor") == {"wheel/*/ref", "supervisor/status", "event/supervisor"}
     assert puts_of(acl, "recorder") == {"event/recorder"}
+    assert puts_of(acl, security.OPERATOR) == {"estop", "body/command"}  # side inputs no node puts
     state_owners = [s["id"] for s in acl["subjects"] if "wheel/*/state" in puts_of(acl, s["id"])]
     assert state_owners == ["sim"]
     every_subject_has_a_user = all(s.get("usernames") for s in acl["subjects"])
@@ -170,3 +171,37 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
         f"clean {reference['trajectory_hash']}, secure+rogue {secured['trajectory_hash']} (rc 0), "
         f"open+rogue {open_run['trajectory_hash']} (rc {rc}, {forged} forged commands recorded, {rogue.sent} sent)"
     )
+
+
+def test_estop_reaches_a_secure_run_as_the_operator_only(tmp_path, reap):
+    run = tmp_path / "run"
+    proc = start_holostep("up", FLAT, "--secure", "--set", "supervisor.duration_s=60", "--run-dir", str(run))
+    reap.append(proc)
+    wait_for_line(proc, "run started")
+    endpoint = json.loads((run / "router.json").read_text())["endpoints"][0]
+    plain = holostep("estop", "--robot", "flat", "--connect", endpoint, "--reason", "no login")
+    assert plain.returncode != 0 and plain.stderr.count("\n") <= 2, plain.stderr  # refused, in a line or two
+    assert proc.poll() is None  # the run goes on
+    res = holostep("estop", "--robot", "flat", "--run-dir", str(run), "--reason", "operator button")
+    assert res.returncode == 0, res.stderr
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1, out[-2000:]
+    assert "fault.safe_stop" in out and "operator button" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["up", FLAT, "--secure", "--set", "router.embedded=false"], "secure needs embedded: true"),
+        (["up", FLAT, "--secure", "--set", "router.session=peer"], "secure needs session: client"),
+        (["up", FLAT, "--host", "plant"], "--host plant: the file has no router.hosts"),
+        (["up", "tests/compose/two_hosts.yaml", "--host", "moon"], "--host moon: not in router.hosts"),
+        (["up", "tests/compose/two_hosts.yaml", "--host", "plant", "--secure"], "needs --certs DIR"),
+        (["up", "tests/compose/two_hosts.yaml", "--set", "services.sim.host=moon"], "'moon' is not in router.hosts"),
+        (["certs", "/tmp/holostep-never-written", "plant"], "expected HOST=ADDRESS"),
+    ],
+)
+def test_security_and_host_mistakes_are_one_line_exit_2(args, says):
+    res = holostep(*args, timeout=60)
+    assert res.returncode == 2, res.stdout[-1000:] + res.stderr[-1000:]
+    assert says in res.stderr and res.stderr.count("\n") == 1, res.stderr
