@@ -21,6 +21,8 @@ import pytest
 from stack.security import router_password, router_user
 from tests.conftest import ROOT, holostep, trajectory_hash, wait_for_line
 
+pytestmark = pytest.mark.slow  # two or three runs each: 14-24 s here
+
 TWO = "tests/compose/two_hosts.yaml"
 ADDRESS = {"plant": "10.77.0.1", "control": "10.77.0.2"}  # as in tests/compose/two_hosts.yaml
 

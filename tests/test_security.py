@@ -26,6 +26,7 @@ from tests.conftest import holostep, start_holostep, wait_for_line
 FLAT = "compose/flat.yaml"
 SHORT = ["--set", "supervisor.duration_s=0.5"]
 TORQUE_LIMIT = 3.5  # compose/vehicles/default.yaml motor torque_limit, N m
+ROUNDS_PER_S = 1000  # each round: a command per attacked wheel per session, 5x the control rate (200 Hz)
 
 
 def declarations(tmp_path: Path) -> dict[str, dict]:
@@ -119,6 +120,7 @@ class Rogue(threading.Thread):
                     pub.put(payload, encoding=encoding)
                     self.sent += 1
             tick += 1
+            time.sleep(1.0 / ROUNDS_PER_S)
         for s in sessions:
             s.close()
 
@@ -145,6 +147,7 @@ def run_with_rogue(run: Path, reap: list, secure: bool) -> tuple[int, dict, Rogu
     return proc.returncode, summary, rogue, out
 
 
+@pytest.mark.slow  # three runs: 16-31 s here
 def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
     clean = holostep("run", FLAT, *SHORT, "--inprocess", "--run-dir", str(tmp_path / "clean"))
     assert clean.returncode == 0, clean.stderr[-2000:]
@@ -154,7 +157,7 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
     assert rc == 0, out[-3000:]
     assert rogue.refused == ["plain", "wrong-password"]
     assert rogue.opened == ["estimator", "drive.0"]  # authenticated, but not allowed to put these keys
-    assert rogue.sent > 10_000, rogue.sent
+    assert rogue.sent > 5_000, rogue.sent
     assert secured["trajectory_hash"] == reference["trajectory_hash"]
     seen = secured["messages"]
     for i in range(7):  # a drive agent puts one command and one report per step: any extra command is forged
@@ -162,7 +165,7 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
 
     rc, open_run, rogue, out = run_with_rogue(tmp_path / "open", reap, secure=False)
     assert "plain" in rogue.opened  # no auth: anyone connects
-    assert rogue.sent > 10_000, rogue.sent
+    assert rogue.sent > 5_000, rogue.sent
     seen = open_run["messages"]
     forged = sum(seen.get(f"wheel/{i}/command", 0) - seen.get(f"wheel/{i}/report", 0) for i in range(7))
     assert forged > 1000, seen  # the recorder, a subscriber like the plant, got the rogue's commands
