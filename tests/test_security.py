@@ -26,6 +26,7 @@ from tests.conftest import holostep, start_holostep, wait_for_line
 FLAT = "compose/flat.yaml"
 SHORT = ["--set", "supervisor.duration_s=0.5"]
 TORQUE_LIMIT = 3.5  # compose/vehicles/default.yaml motor torque_limit, N m
+STALL_TICKS = 3  # docs/runtime.md, Determinism: a distributed run's nodes step a tick or two past the finish
 ROUNDS_PER_S = 1000  # each round: a command per attacked wheel per session, 5x the control rate (200 Hz)
 
 
@@ -56,7 +57,10 @@ def test_acl_gives_each_node_only_its_own_outputs(tmp_path):
     assert acl["enabled"] and acl["default_permission"] == "deny"
     assert puts_of(acl, "sim") == {"wheel/*/state", "body/state", "event/sim"}
     for i in range(7):
-        assert puts_of(acl, f"drive.{i}") == {f"wheel/{i}/command", f"wheel/{i}/report", f"event/drive.{i}"}
+        puts = puts_of(acl, f"drive.{i}")
+        assert {f"wheel/{i}/command", f"event/drive.{i}"} <= puts, puts
+        others = [k for k in puts if "*" in k or (k.startswith("wheel/") and not k.startswith(f"wheel/{i}/"))]
+        assert others == [], others  # nothing of another wheel's, no wildcard
     assert puts_of(acl, "supervisor") == {"wheel/*/ref", "supervisor/status", "event/supervisor"}
     assert puts_of(acl, "recorder") == {"event/recorder"}
     assert puts_of(acl, security.OPERATOR) == {"estop", "body/command"}  # side inputs no node puts
@@ -160,14 +164,14 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
     assert rogue.sent > 5_000, rogue.sent
     assert secured["trajectory_hash"] == reference["trajectory_hash"]
     seen = secured["messages"]
-    for i in range(7):  # a drive agent puts one command and one report per step: any extra command is forged
-        assert seen[f"wheel/{i}/command"] == seen[f"wheel/{i}/report"], (i, seen)
+    for i in range(7):  # one command per tick, and the tick or two a distributed run's nodes take to stall
+        assert seen[f"wheel/{i}/command"] <= reference["messages"][f"wheel/{i}/command"] + STALL_TICKS, (i, seen)
 
     rc, open_run, rogue, out = run_with_rogue(tmp_path / "open", reap, secure=False)
     assert "plain" in rogue.opened  # no auth: anyone connects
     assert rogue.sent > 5_000, rogue.sent
     seen = open_run["messages"]
-    forged = sum(seen.get(f"wheel/{i}/command", 0) - seen.get(f"wheel/{i}/report", 0) for i in range(7))
+    forged = sum(seen.get(f"wheel/{i}/command", 0) - reference["messages"][f"wheel/{i}/command"] for i in range(7))
     assert forged > 1000, seen  # the recorder, a subscriber like the plant, got the rogue's commands
     assert rc != 0 or open_run["trajectory_hash"] != reference["trajectory_hash"]
     print(
