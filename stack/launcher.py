@@ -332,7 +332,7 @@ class Launcher:
         first = next(iter(self.compose.services))  # on another host, nothing here is stopped last
         rest = [c for c in reversed(children) if c.service != first]
         self._stop(rest)
-        if self._is_local(first):
+        if self._is_local(first) and self.running:  # nothing to drain from a run that never started
             remote = {n for s, _, n in self.compose.node_ids() if not self._is_local(s)}
             self._drain({c.node_id for c in rest if c.proc.returncode == 0} | remote)  # a killed node says nothing
         self._stop([c for c in children if c.service == first])
