@@ -125,4 +125,5 @@ def routed(out_keys: dict[str, tuple[str, tuple[str, ...]]], outputs: Outputs) -
 class Stats:
     steps: int = 0
     rejected: dict[str, int] = field(default_factory=dict)
+    received: dict[str, int] = field(default_factory=dict)  # accepted inputs per key: who really got what
     faults: int = 0

@@ -123,6 +123,7 @@ class NodeRunner:
                 self._reject(key, str(exc))
                 return
             with self.cond:
+                self.stats.received[key] = self.stats.received.get(key, 0) + 1
                 if self.loop is not None and inp.count > 1:
                     self.loop.arrived(msg.tick, time.perf_counter())
                 if self.gate.offer(inp.name, key, msg):

@@ -2,10 +2,10 @@
 
 Each node authenticates to the router with its own Zenoh user (usrpwd: its node id and a
 password made for this run), and the router's access control, generated here, lets it
-do exactly what its Node declares and nothing more: put its outputs and its events,
-subscribe to its inputs and to `run/start`, declare its liveliness token; the recorder
-(`watch`) subscribes to the whole namespace, the supervisor (`watches_liveliness`) sees
-every token. Anything else is denied, and a session without a valid user and password
+do exactly what its Node declares and nothing more: put its outputs, its telemetry batch
+and its events, subscribe to its inputs and to `run/start`, declare its liveliness token;
+the recorder subscribes to what it `watch`es and to every node's telemetry, the supervisor
+(`watches_liveliness`) sees every token. Anything else is denied, and a session without a valid user and password
 cannot open at all.
 
 The rules come from the nodes' own declarations, not a table of keys, so a service that
@@ -58,10 +58,16 @@ def pattern(key: str, index: int) -> str:
 def declaration(node: Any) -> dict[str, Any]:
     """What a built node declares, as relative key patterns: the input to its ACL."""
     index = node.ctx.index
+    subscribe = {pattern(i.key, index) for i in node.inputs} | set(node.watch)
+    if node.watches_telemetry:
+        subscribe.add(f"{keys.TELEMETRY}/*")
+    put = {pattern(o.key, index) for o in node.outputs}
+    if node.outputs:
+        put.add(f"{keys.TELEMETRY}/{node.ctx.node_id}")
     return {
         "node": node.ctx.node_id,
-        "subscribe": sorted({pattern(i.key, index) for i in node.inputs} | ({node.watch} if node.watch else set())),
-        "put": sorted({pattern(o.key, index) for o in node.outputs}),
+        "subscribe": sorted(subscribe),
+        "put": sorted(put),
         "liveliness": bool(node.watches_liveliness),
     }
 
@@ -191,9 +197,11 @@ def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: lis
 
 def operator_keys(decls: dict[str, dict[str, Any]]) -> list[str]:
     """Side inputs that no node of the set puts (the e-stop, an operator's body command): the
-    operator's keys. A subscription of the whole namespace (the recorder's) is not one."""
+    operator's keys. A subscription of the whole namespace, or of the runtime's own keys
+    (events, run/start, telemetry), is not one."""
+    runtime = (f"{keys.EVENTS}/", f"{keys.TELEMETRY}/", keys.RUN_START)
     puts = [k for d in decls.values() for k in d["put"]]
-    subs = {k for d in decls.values() for k in d["subscribe"] if "**" not in k}
+    subs = {k for d in decls.values() for k in d["subscribe"] if "**" not in k and not k.startswith(runtime)}
     return sorted(k for k in subs if not any(_intersects(k, p) for p in puts))
 
 

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from stack import logs, security
+from stack import keys, logs, security
 from stack.compose import Compose
 from stack.node import Node, NodeContext
 from stack.runner import NodeRunner
@@ -40,7 +40,8 @@ def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Nod
 def write_stats(run_dir: Path, runner: NodeRunner) -> None:
     """`<run-dir>/stats/<node>.json`: what a bench or a post-mortem reads without the recording."""
     stats = runner.stats
-    data = {"steps": stats.steps, "rejected": stats.rejected, "faults": stats.faults}
+    received = {keys.relative(runner.robot, k): n for k, n in sorted(stats.received.items())}
+    data = {"steps": stats.steps, "received": received, "rejected": stats.rejected, "faults": stats.faults}
     if runner.loop is not None:
         data["loop_latency"] = runner.loop.summary()
     (run_dir / "stats").mkdir(exist_ok=True)

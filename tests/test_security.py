@@ -55,13 +55,18 @@ def puts_of(acl: dict, subject: str) -> set[str]:
 def test_acl_gives_each_node_only_its_own_outputs(tmp_path):
     acl = security.access_control("flat", declarations(tmp_path))
     assert acl["enabled"] and acl["default_permission"] == "deny"
-    assert puts_of(acl, "sim") == {"wheel/*/state", "body/state", "event/sim"}
+    assert puts_of(acl, "sim") == {"wheel/*/state", "body/state", "event/sim", "telemetry/sim"}
     for i in range(7):
         puts = puts_of(acl, f"drive.{i}")
-        assert {f"wheel/{i}/command", f"event/drive.{i}"} <= puts, puts
+        assert puts == {f"wheel/{i}/command", f"event/drive.{i}", f"telemetry/drive.{i}"}, puts
         others = [k for k in puts if "*" in k or (k.startswith("wheel/") and not k.startswith(f"wheel/{i}/"))]
         assert others == [], others  # nothing of another wheel's, no wildcard
-    assert puts_of(acl, "supervisor") == {"wheel/*/ref", "supervisor/status", "event/supervisor"}
+    assert puts_of(acl, "supervisor") == {
+        "wheel/*/ref",
+        "supervisor/status",
+        "event/supervisor",
+        "telemetry/supervisor",
+    }
     assert puts_of(acl, "recorder") == {"event/recorder"}
     assert puts_of(acl, security.OPERATOR) == {"estop", "body/command"}  # side inputs no node puts
     state_owners = [s["id"] for s in acl["subjects"] if "wheel/*/state" in puts_of(acl, s["id"])]
@@ -120,7 +125,9 @@ class Rogue(threading.Thread):
         while not self.stop.is_set() and pubs:
             for session_pubs in pubs:
                 for i, pub in session_pubs:
-                    payload, encoding = encode(WheelCommand(tick=tick % 400, wheel=i, torque=TORQUE_LIMIT))
+                    payload, encoding = encode(
+                        WheelCommand(tick=tick % 400, wheel=i, torque=TORQUE_LIMIT, v_ref=0.0, v=0.0, tau=TORQUE_LIMIT)
+                    )
                     pub.put(payload, encoding=encoding)
                     self.sent += 1
             tick += 1
@@ -163,20 +170,21 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
     assert rogue.opened == ["estimator", "drive.0"]  # authenticated, but not allowed to put these keys
     assert rogue.sent > 5_000, rogue.sent
     assert secured["trajectory_hash"] == reference["trajectory_hash"]
-    seen = secured["messages"]
+    plant = json.loads((tmp_path / "secure" / "stats" / "sim.json").read_text())
     for i in range(7):  # one command per tick, and the tick or two a distributed run's nodes take to stall
-        assert seen[f"wheel/{i}/command"] <= reference["messages"][f"wheel/{i}/command"] + STALL_TICKS, (i, seen)
+        got = plant["received"][f"wheel/{i}/command"]
+        assert got <= reference["messages"][f"wheel/{i}/command"] + STALL_TICKS, (i, plant["received"])
 
     rc, open_run, rogue, out = run_with_rogue(tmp_path / "open", reap, secure=False)
     assert "plain" in rogue.opened  # no auth: anyone connects
     assert rogue.sent > 5_000, rogue.sent
-    seen = open_run["messages"]
-    forged = sum(seen.get(f"wheel/{i}/command", 0) - reference["messages"][f"wheel/{i}/command"] for i in range(7))
-    assert forged > 1000, seen  # the recorder, a subscriber like the plant, got the rogue's commands
+    got = json.loads((tmp_path / "open" / "stats" / "sim.json").read_text())["received"]
+    forged = sum(got.get(f"wheel/{i}/command", 0) - reference["messages"][f"wheel/{i}/command"] for i in range(7))
+    assert forged > 1000, got  # the plant took the rogue's commands beside the drives' own
     assert rc != 0 or open_run["trajectory_hash"] != reference["trajectory_hash"]
     print(
         f"clean {reference['trajectory_hash']}, secure+rogue {secured['trajectory_hash']} (rc 0), "
-        f"open+rogue {open_run['trajectory_hash']} (rc {rc}, {forged} forged commands recorded, {rogue.sent} sent)"
+        f"open+rogue {open_run['trajectory_hash']} (rc {rc}, {forged} forged taken by the plant, {rogue.sent} sent)"
     )
 
 
