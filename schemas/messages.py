@@ -108,6 +108,15 @@ class EStop(Message):
     reason: str = ""
 
 
+class Resume(Message):
+    """The operator's go-ahead after a recoverable safe stop (a lost node that came back)."""
+
+    TYPE = "Resume"
+    VERSION = 1
+    source: str = Field(description="who resumed")
+    reason: str = ""
+
+
 class RunInfo(Message):
     TYPE = "RunInfo"
     VERSION = 1
@@ -130,5 +139,6 @@ ALL_TYPES: tuple[type[Message], ...] = (
     SupervisorStatus,
     Event,
     EStop,
+    Resume,
     RunInfo,
 )

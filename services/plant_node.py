@@ -3,22 +3,40 @@
 lockstep: tick k applies the commands of tick k-1 for one control period, then
 publishes the state of tick k. realtime: each period it writes the newest commands;
 a wheel whose command is older than `command_max_age` gets zero torque (deadman).
+
+The plant is the last hop before the motors, so it also refuses what no drive should
+send: a torque beyond the motor's limit is clamped to it, and a non-finite one is
+zero, each with a logged event.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from schemas.messages import BodyState, EStop, WheelCommand, WheelState
 from services.plant import Plant
 from stack.node import Input, Node, NodeContext, Output
 
+CLAMP_EVENTS_IN_FULL = 20  # then one event in CLAMP_EVENT_EVERY, so a flood of bad commands cannot flood the bus
+CLAMP_EVENT_EVERY = 100
+
 
 class PlantNode(Node):
-    def __init__(self, ctx: NodeContext, plant: Plant, n_wheels: int, command_max_age: float) -> None:
+    def __init__(
+        self,
+        ctx: NodeContext,
+        plant: Plant,
+        n_wheels: int,
+        command_max_age: float,
+        torque_limit: float = math.inf,
+    ) -> None:
         super().__init__(ctx)
         self.plant = plant
         self.n = n_wheels
+        self.torque_limit = torque_limit
+        self.clamped = 0  # commands clamped or zeroed so far
+        self.faulted = False  # a lockstep timeout latched zero torque
         self.inputs = [
             Input(
                 "commands",
@@ -48,7 +66,8 @@ class PlantNode(Node):
             if stop is not None:
                 stop(estop.reason)
         if tick > 0:
-            self.plant.write([0.0] * self.n if self.estopped else self._torques(inputs["commands"]))
+            stopped = self.estopped or self.faulted
+            self.plant.write([0.0] * self.n if stopped else self._torques(tick, inputs["commands"]))
         sample = self.plant.read()
         for fault in sample.faults:
             self.emit("plant.fault", fault, level="critical" if sample.stopped else "error", tick=tick)
@@ -73,13 +92,42 @@ class PlantNode(Node):
             ),
         }
 
-    def _torques(self, commands: list[WheelCommand] | None) -> list[float]:
+    def _torques(self, tick: int, commands: list[WheelCommand] | None) -> list[float]:
         """Zero for a wheel with no fresh command: the deadman lives in the plant, the last hop."""
         torques = [0.0] * self.n
         for cmd in commands or []:
             if 0 <= cmd.wheel < self.n:
-                torques[cmd.wheel] = cmd.torque
+                torques[cmd.wheel] = self._limit(tick, cmd)
         return torques
+
+    def _limit(self, tick: int, cmd: WheelCommand) -> float:
+        tau = cmd.torque
+        if math.isfinite(tau) and abs(tau) <= self.torque_limit:
+            return tau
+        safe = math.copysign(self.torque_limit, tau) if math.isfinite(tau) else 0.0
+        self.clamped += 1
+        if self.clamped <= CLAMP_EVENTS_IN_FULL or self.clamped % CLAMP_EVENT_EVERY == 0:
+            self.emit(
+                "command.clamped",
+                f"wheel {cmd.wheel}: torque {tau!r} N m beyond the motor limit {self.torque_limit:g}; applied {safe:g}",
+                level="warning",
+                tick=tick,
+                wheel=cmd.wheel,
+                torque=str(tau),
+                applied=safe,
+                count=self.clamped,
+            )
+        return safe
+
+    def on_fault(self, tick: int, reason: str) -> dict[str, Any]:
+        """A lockstep tick whose commands did not come: zero torque from now on. A sim is frozen
+        while it waits, so nothing was applied meanwhile; a hardware plant quick-stops its drives."""
+        self.faulted = True
+        stop = getattr(self.plant, "estop", None)
+        if stop is not None:
+            stop(reason)
+        self.emit("plant.zero_torque", f"latched zero torque: {reason}", level="error", tick=tick)
+        return {}
 
     def close(self) -> None:
         self.plant.deactivate()

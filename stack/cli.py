@@ -114,20 +114,35 @@ def cmd_experiment_paper(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_estop(args: argparse.Namespace) -> int:
+def _send(args: argparse.Namespace, key: str, msg: object) -> None:
     from schemas.codec import encode
-    from schemas.messages import EStop
     from stack import keys
     from stack.session import open_client
 
     session = open_client(args.connect)
     try:
-        payload, encoding = encode(EStop(source="cli", reason=args.reason))
-        session.put(keys.absolute(args.robot, "estop"), payload, encoding=encoding)
+        payload, encoding = encode(msg)
+        session.put(keys.absolute(args.robot, key), payload, encoding=encoding)
         time.sleep(0.2)  # let the put leave before the session closes
     finally:
         session.close()
+
+
+def cmd_estop(args: argparse.Namespace) -> int:
+    from schemas.messages import EStop
+
+    _send(args, "estop", EStop(source="cli", reason=args.reason))
     print(f"holostep: e-stop sent to holostep/{args.robot}")
+    return 0
+
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    """After a recoverable safe stop (a restarted drive): the operator's go-ahead. The supervisor
+    refuses it, with an event, while a lost node is still missing or after an e-stop."""
+    from schemas.messages import Resume
+
+    _send(args, "resume", Resume(source="cli", reason=args.reason))
+    print(f"holostep: resume sent to holostep/{args.robot} (the supervisor's events say whether it took)")
     return 0
 
 
@@ -221,6 +236,12 @@ def parser() -> argparse.ArgumentParser:
     )
     estop.add_argument("--reason", default="operator e-stop")
     estop.set_defaults(func=cmd_estop)
+
+    resume = sub.add_parser("resume", help="resume a run safely stopped for a node the launcher restarted")
+    resume.add_argument("--robot", required=True, help="robot name (the namespace holostep/<robot>)")
+    resume.add_argument("--connect", action="append", required=True, metavar="ENDPOINT", help="router endpoint")
+    resume.add_argument("--reason", default="operator resume")
+    resume.set_defaults(func=cmd_resume)
     return p
 
 

@@ -58,6 +58,13 @@ class Timeouts(Strict):
     lockstep_s: float = Field(5.0, gt=0, description="a missing lockstep input past this is a fault")
     first_tick_s: float = Field(30.0, gt=0, description="the same for tick 0, which waits for start-up")
     stop_s: float = Field(3.0, gt=0, description="grace between SIGTERM and SIGKILL on shutdown")
+    lease_s: float = Field(
+        0.5, ge=0.1, le=60, description="zenoh link lease: a hung node loses its liveliness token after this"
+    )
+
+    @property
+    def lease_ms(self) -> int:
+        return round(self.lease_s * 1000)
 
 
 class Compose(Strict):

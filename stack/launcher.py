@@ -6,6 +6,7 @@ launcher takes them down, and every normal or abnormal end stops them by PID.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import json
 import os
@@ -25,10 +26,15 @@ from schemas.codec import SchemaError, decode, encode
 from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.compose import Compose
+from stack.node import make_event
 from stack.session import open_client, open_router
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 POLL_S = 0.02
+# After a fault the set keeps running, safely stopped, this long before it is stopped: the
+# supervisor's zero references and the drives' zero torque reach the motors and the recording
+# (stopping at once cut the run 13 ms after a kill, before the zero-torque tick was applied).
+FAULT_HOLD_S = 0.5
 
 
 _echo_lock = threading.Lock()
@@ -70,6 +76,10 @@ class Launcher:
         self.lock = threading.Lock()
         self.running = False
         self.log_threads: list[threading.Thread] = []
+        self.session: zenoh.Session | None = None
+        self.rejoining: set[str] = set()  # restarted; they get run/start again once their token is up
+        self.start_message: tuple[bytes, zenoh.Encoding] | None = None
+        self.hung: set[str] = set()  # lost their token while running; killed so their restart policy applies
 
     # ---- start --------------------------------------------------------------------------
     def run(self) -> int:
@@ -78,6 +88,7 @@ class Launcher:
         (self.run_dir / "compose.json").write_text(self.compose.model_dump_json(indent=2))
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         session, endpoints = self._open_session()
+        self.session = session
         (self.run_dir / "router.json").write_text(json.dumps({"endpoints": endpoints}, indent=2))
         subs = [
             session.declare_subscriber(keys.absolute(self.robot, f"{keys.EVENTS}/**"), self._on_event),
@@ -90,6 +101,8 @@ class Launcher:
             if self._start_in_order():
                 self._start(session)
                 self._monitor()
+                if self.outcome is not None and self.outcome[0] == EXIT_FAILED:
+                    time.sleep(FAULT_HOLD_S)
         finally:
             self._stop_all()
             for sub in subs:
@@ -107,9 +120,9 @@ class Launcher:
     def _open_session(self) -> tuple[zenoh.Session, list[str]]:
         router = self.compose.router
         if router.embedded:
-            session, endpoint = open_router(router.port)
+            session, endpoint = open_router(router.port, self.compose.timeouts.lease_ms)
             return session, [endpoint]
-        return open_client(router.endpoints), list(router.endpoints)
+        return open_client(router.endpoints, self.compose.timeouts.lease_ms), list(router.endpoints)
 
     def _spawn(self, service: str, index: int, node_id: str, restarts: int = 0) -> None:
         log = (self.run_dir / "logs" / f"{node_id}.log").open("ab")
@@ -178,6 +191,7 @@ class Launcher:
             nodes=list(self.children),
         )
         payload, encoding = encode(info)
+        self.start_message = (payload, encoding)
         session.put(keys.absolute(self.robot, keys.RUN_START), payload, encoding=encoding)
         self.running = True
         self.echo(f"holostep: all {len(self.children)} nodes ready; run started ({self.compose.mode})")
@@ -214,22 +228,65 @@ class Launcher:
             if self.outcome is None:
                 self.outcome = (code, why)
 
+    def _announce(self, kind: str, text: str, level: str, **data: object) -> None:
+        """The launcher's view of a fault as an event, so the recording shows who died and when even
+        when the dead node is the one that would have reported it (the supervisor)."""
+        if self.session is None:
+            return
+        payload, encoding = encode(make_event("launcher", kind, text, level, **data))
+        with contextlib.suppress(zenoh.ZError):  # best effort: the exit code and the log still say it
+            self.session.put(keys.absolute(self.robot, f"{keys.EVENTS}/launcher"), payload, encoding=encoding)
+
+    def _rejoin(self) -> None:
+        """A restarted node waits for run/start like any other: send it again once it is ready
+        (the others ignore a second one)."""
+        with self.lock:
+            ready = self.rejoining & self.alive
+            self.rejoining -= ready
+        if ready and self.session is not None and self.start_message is not None:
+            payload, encoding = self.start_message
+            self.session.put(keys.absolute(self.robot, keys.RUN_START), payload, encoding=encoding)
+            self.echo(f"holostep: {', '.join(sorted(ready))} rejoined the run")
+
     def _monitor(self) -> None:
         while self.outcome is None:
             if self._check_children():
                 return
+            self._rejoin()
             with self.lock:
-                lost = list(self.lost)
+                lost = [n for n in self.lost if n not in self.hung]
             if lost:
                 time.sleep(POLL_S)  # a dead process loses its token first: name the exit if there is one
                 if self._check_children():
                     return
                 with self.lock:
-                    lost = list(self.lost)  # a restarted child is no longer lost
+                    lost = [n for n in self.lost if n not in self.hung]  # a restarted child is no longer lost
+                for node_id in [n for n in lost if self._restartable(n)]:
+                    self._kill_hung(node_id)
+                    lost.remove(node_id)
                 if lost:
-                    self._finish(EXIT_FAILED, f"lost liveliness of {', '.join(lost)} (process still running)")
+                    why = f"lost liveliness of {', '.join(lost)} (process still running)"
+                    self._finish(EXIT_FAILED, why)
+                    self._announce("fault.node_lost", why, "critical", nodes=lost)
                     return
             time.sleep(POLL_S)
+
+    def _restartable(self, node_id: str) -> bool:
+        child = self.children.get(node_id)
+        if child is None or child.proc.poll() is not None:
+            return False
+        policy = self.compose.services[child.service].restart
+        return policy.policy == "on-failure" and child.restarts < policy.max_restarts
+
+    def _kill_hung(self, node_id: str) -> None:
+        """A hung process (its token gone past the lease, its PID still there) is a failure too:
+        SIGKILL it by PID, and the restart policy takes it from there."""
+        child = self.children[node_id]
+        self.echo(f"holostep: {node_id} (pid {child.proc.pid}) lost its token while running; killing it")
+        self._announce("node.hung", f"{node_id} lost its liveliness token; killed for a restart", "error")
+        with self.lock:
+            self.hung.add(node_id)
+        child.proc.kill()
 
     def _check_children(self) -> bool:
         """True when a child's exit ends the run; restarts those whose policy allows it."""
@@ -239,13 +296,21 @@ class Launcher:
                 continue
             policy = self.compose.services[child.service].restart
             if policy.policy == "on-failure" and rc != 0 and child.restarts < policy.max_restarts:
-                self.echo(f"holostep: {node_id} exited with {rc}; restart {child.restarts + 1}/{policy.max_restarts}")
+                why = f"{node_id} exited with {_describe_rc(rc)}; restart {child.restarts + 1}/{policy.max_restarts}"
+                self.echo(f"holostep: {why}")
+                self._announce("node.restarted", why, "error", node=node_id, restarts=child.restarts + 1)
                 with self.lock:
                     self.lost = [n for n in self.lost if n != node_id]
+                    self.hung.discard(node_id)
+                    self.alive.discard(node_id)
+                    self.rejoining.add(node_id)
                 self._spawn(child.service, child.index, node_id, child.restarts + 1)
                 self._write_pids()
                 continue
-            self._finish(EXIT_FAILED, f"{node_id} (pid {child.proc.pid}) exited with {_describe_rc(rc)}")
+            why = f"{node_id} (pid {child.proc.pid}) exited with {_describe_rc(rc)}"
+            self._finish(EXIT_FAILED, why)
+            if self.running:
+                self._announce("fault.node_exited", why, "critical", node=node_id)
             return True
         return False
 

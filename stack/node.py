@@ -90,8 +90,9 @@ class Node:
         """The safe action when an input is missing past its timeout; default: publish nothing."""
         return {}
 
-    def on_message(self, key: str, msg: Message, seq: int | None) -> None:
-        """Called for every message on `watch` keys, with the publisher's per-key sequence number."""
+    def on_message(self, key: str, msg: Message, seq: int | None, wall: float | None = None) -> None:
+        """Called for every message on `watch` keys, with the publisher's per-key sequence number
+        and, where the transport stamps it, the publisher's wall clock at the put (s since the epoch)."""
 
     def on_liveliness(self, node_id: str, alive: bool) -> None:
         """A node's liveliness token appeared or vanished (crash, hang past the lease, shutdown)."""

@@ -123,8 +123,10 @@ class NodeRunner:
             return
         raw = sample.attachment.to_bytes() if sample.attachment is not None else b""
         seq = SEQ.unpack(raw)[0] if len(raw) == SEQ.size else None
+        stamp = sample.timestamp
+        wall = stamp.get_time().timestamp() if stamp is not None else None
         with self._watch_lock:  # Zenoh may call back from several threads; observers need not be thread-safe
-            self.node.on_message(keys.relative(self.robot, key), msg, seq)
+            self.node.on_message(keys.relative(self.robot, key), msg, seq, wall)
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         node_id = str(sample.key_expr).rsplit("/", 1)[-1]

@@ -7,13 +7,27 @@ import socket
 
 import zenoh
 
+DEFAULT_LEASE_MS = 500
 
-def config(mode: str, connect: list[str] = (), listen: list[str] = (), multicast: bool = False) -> zenoh.Config:
+
+def config(
+    mode: str,
+    connect: list[str] = (),
+    listen: list[str] = (),
+    multicast: bool = False,
+    lease_ms: int = DEFAULT_LEASE_MS,
+) -> zenoh.Config:
+    """`lease_ms` bounds how long a hung peer (SIGSTOP, a frozen host) keeps its liveliness token:
+    Zenoh's default of 10 s would leave a dead drive undetected for 10 s."""
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    conf.insert_json5("transport/link/tx/lease", json.dumps(int(lease_ms)))
+    # every sample carries its publisher's clock: the recorder logs when a message was sent, not
+    # when a busy recorder got round to it, and fault latencies are measured on that
+    conf.insert_json5("timestamping/enabled", "true")
     return conf
 
 
@@ -23,19 +37,21 @@ def free_loopback_port() -> int:
         return s.getsockname()[1]
 
 
-def open_router(port: int | None = None) -> tuple[zenoh.Session, str]:
+def open_router(port: int | None = None, lease_ms: int = DEFAULT_LEASE_MS) -> tuple[zenoh.Session, str]:
     """An embedded router: the launcher's own Python session in router mode."""
     endpoint = f"tcp/127.0.0.1:{port or free_loopback_port()}"
-    return zenoh.open(config("router", listen=[endpoint])), endpoint
+    return zenoh.open(config("router", listen=[endpoint], lease_ms=lease_ms)), endpoint
 
 
-def open_client(endpoints: list[str]) -> zenoh.Session:
-    return zenoh.open(config("client", connect=endpoints))
+def open_client(endpoints: list[str], lease_ms: int = DEFAULT_LEASE_MS) -> zenoh.Session:
+    return zenoh.open(config("client", connect=endpoints, lease_ms=lease_ms))
 
 
-def open_node(mode: str, endpoints: list[str], multicast: bool) -> zenoh.Session:
+def open_node(mode: str, endpoints: list[str], multicast: bool, lease_ms: int = DEFAULT_LEASE_MS) -> zenoh.Session:
     """A node's session: a client of the run's router, or a peer that also listens on a free
     loopback port so that the other peers, told of it by the router, link to it directly."""
     if mode == "client":
-        return zenoh.open(config("client", connect=endpoints, multicast=multicast))
-    return zenoh.open(config("peer", connect=endpoints, listen=["tcp/127.0.0.1:0"], multicast=multicast))
+        return zenoh.open(config("client", connect=endpoints, multicast=multicast, lease_ms=lease_ms))
+    return zenoh.open(
+        config("peer", connect=endpoints, listen=["tcp/127.0.0.1:0"], multicast=multicast, lease_ms=lease_ms)
+    )

@@ -43,7 +43,7 @@ def main(argv: list[str]) -> int:
     replicas = compose.services[service].replicas
     logs.setup(service if replicas == 1 else f"{service}.{index}")
     node = build_node(compose, service, index, run_dir)
-    session = open_node(compose.router.session, endpoints, compose.router.multicast)
+    session = open_node(compose.router.session, endpoints, compose.router.multicast, compose.timeouts.lease_ms)
     runner = NodeRunner(
         node,
         session,

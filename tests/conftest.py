@@ -75,3 +75,11 @@ def trajectory_hash(run_dir: Path) -> str:
 
 
 __all__ = ["ROOT", "alive", "holostep", "pids", "start_holostep", "trajectory_hash", "wait_for_line", "os"]
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--fault-report",
+        metavar="PATH",
+        help="tests/test_faults.py also writes its latency report (JSON) here; tests/reliability_doc.py reads it",
+    )

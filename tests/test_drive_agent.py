@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from schemas.messages import SlipEstimate, WheelReference, WheelState
+from schemas.messages import SlipEstimate, SupervisorStatus, WheelReference, WheelState
 from services.drive.service import DriveAgent, Settings
 from stack.compose import load
 from stack.node import NodeContext
@@ -22,8 +22,9 @@ def estimate(c, scale=None):
     )
 
 
-def inputs(omega=0.0, v_ref=0.25, est=None, tick=5):
+def inputs(omega=0.0, v_ref=0.25, est=None, tick=5, status=None):
     return {
+        "status": status,
         "state": WheelState(tick=tick, t=0.0, wheel=2, angle=0.0, omega=omega, load=0.0),
         "ref": WheelReference(tick=tick - 1, wheel=2, v_ref=v_ref),
         "estimate": est,
@@ -63,3 +64,11 @@ def test_stale_inputs_mean_zero_torque(tmp_path, missing):
 
 def test_fault_action_is_zero_torque(tmp_path):
     assert agent(tmp_path).on_fault(9, "timeout")["command"].torque == 0.0
+
+
+def test_a_supervisor_fault_means_zero_torque_not_braking(tmp_path):
+    a = agent(tmp_path)
+    assert a.step(5, inputs(omega=-20.0, v_ref=0.0))["command"].torque != 0.0, "a zero reference brakes"
+    fault = SupervisorStatus(tick=4, t=0.02, phase="fault", distance=0.0, fault="lost node sim")
+    out = a.step(6, inputs(omega=-20.0, v_ref=0.0, tick=6, status=fault))
+    assert out["command"].torque == 0.0 and out["report"].tau_out == 0.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from schemas.messages import BodyState, EStop
+from schemas.messages import BodyState, EStop, Resume
 from services.supervisor.service import Settings, Supervisor
 from services.vehicle import flat_wheel_speeds, load_vehicle
 from stack.compose import load
@@ -27,8 +27,8 @@ def body(tick, t, x=0.0, z=0.2, pitch=0.0):
     )
 
 
-def step(node, tick, t, estop=None, **kw):
-    return node.step(tick, {"body": body(tick, t, **kw), "estop": estop, "command": None})
+def step(node, tick, t, estop=None, resume=None, **kw):
+    return node.step(tick, {"body": body(tick, t, **kw), "estop": estop, "command": None, "resume": resume})
 
 
 def test_references_follow_the_twist_after_the_ramp(tmp_path):
@@ -85,6 +85,38 @@ def test_lost_node_means_a_safe_stop(tmp_path):
     out = step(node, 301, 1.505)
     assert out["status"].phase == "fault" and "drive.3" in out["status"].fault
     assert all(r.v_ref == 0.0 for r in out["ref"])
+
+
+def test_a_lost_node_is_reported_at_once_without_a_step(tmp_path):
+    """In lockstep a dead drive stalls the plant: the fault cannot wait for the next body state."""
+    node, events = supervisor(tmp_path, twist=[0.2, 0.0, 0.0])
+    node.on_liveliness("estimator", False)
+    assert [(k, lv) for k, lv, _ in events] == [("fault.safe_stop", "critical")]
+
+
+def test_a_restarted_drive_leaves_a_safe_stop_that_only_a_resume_ends(tmp_path):
+    sets = ["mode=realtime", "drive.restart={policy: on-failure, max_restarts: 2}"]
+    node, events = supervisor(tmp_path, sets=sets, twist=[0.2, 0.0, 0.0], ramp_s=0.5)
+    node.on_liveliness("drive.3", False)
+    assert [(k, lv) for k, lv, _ in events] == [("fault.safe_stop", "error")], "error: the run goes on, stopped"
+    early = Resume(source="test", reason="too early")
+    assert step(node, 300, 1.5, resume=early)["status"].phase == "fault", "drive.3 is not back yet"
+    assert [k for k, _, _ in events if k.startswith("resume")] == ["resume.refused"]
+    node.on_liveliness("drive.3", True)
+    assert step(node, 301, 1.505, resume=early)["status"].phase == "fault", "a resume counts once"
+    out = step(node, 302, 1.51, resume=Resume(source="test", reason="go"))
+    assert out["status"].phase == "driving" and "run.resumed" in [k for k, _, _ in events]
+    assert all(r.v_ref == 0.0 for r in out["ref"]), "the start ramp runs again from the resume"
+    later = step(node, 402, 1.76)  # half the ramp after the resume
+    want = flat_wheel_speeds(node.vehicle, 0.1, 0.0, 0.0)
+    assert [r.v_ref for r in later["ref"]] == pytest.approx(want)
+
+
+def test_an_estop_is_not_resumable(tmp_path):
+    node, events = supervisor(tmp_path, sets=["mode=realtime"], twist=[0.2, 0.0, 0.0])
+    step(node, 300, 1.5, estop=EStop(source="test", reason="button"))
+    assert step(node, 301, 1.505, resume=Resume(source="test"))["status"].phase == "fault"
+    assert "resume.refused" in [k for k, _, _ in events]
 
 
 def test_backward_drives_toward_negative_x(tmp_path):

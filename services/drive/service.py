@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from schemas.messages import SlipEstimate, WheelCommand, WheelReference, WheelReport, WheelState
+from schemas.messages import SlipEstimate, SupervisorStatus, WheelCommand, WheelReference, WheelReport, WheelState
 from services.drive.controller import ControllerSettings, WheelController
 from services.vehicle import load_vehicle
 from stack.node import Input, Node, NodeContext, Output
@@ -35,6 +35,8 @@ class DriveAgent(Node):
             Input("state", WheelState, "wheel/{i}/state", trigger=True, max_age=age),
             Input("ref", WheelReference, "wheel/{i}/ref", delay=1, max_age=age),
             Input("estimate", SlipEstimate, "slip/estimate", delay=1, max_age=age),
+            # a side input, never waited for: the supervisor's safe stop means zero torque, not braking
+            Input("status", SupervisorStatus, "supervisor/status", waited=False),
         ]
         self.outputs = [
             Output("command", WheelCommand, "wheel/{i}/command"),
@@ -46,6 +48,9 @@ class DriveAgent(Node):
         ref: WheelReference | None = inputs["ref"]
         if state is None or (ref is None and tick > 0):
             return self._zero(tick, state)  # deadman: stale inputs in realtime
+        status: SupervisorStatus | None = inputs["status"]
+        if status is not None and status.phase == "fault":
+            return self._zero(tick, state)  # safe stop: the torque off, as the supervisor's fault asks
         v = self.radius * state.omega
         v_ref = ref.v_ref if ref is not None else 0.0
         out = self.controller.step(v_ref, v, self._factor(inputs["estimate"]))

@@ -92,4 +92,4 @@ def build(ctx: NodeContext) -> Node:
     n = len(vehicle.wheels)
     plant = HwPlant(ctx.settings, node_ids(ctx.settings, n), control_hz=compose.rates.control_hz)
     max_age = ctx.settings.command_max_age_periods / compose.rates.control_hz
-    return PlantNode(ctx, plant, n, max_age)
+    return PlantNode(ctx, plant, n, max_age, vehicle.motor.torque_limit)

@@ -28,6 +28,8 @@ class Recording:
     series: dict[str, dict[int, tuple[float, float]]] = field(default_factory=lambda: defaultdict(dict))
     texts: dict[str, list[str]] = field(default_factory=lambda: defaultdict(list))
     events: list[tuple[str, str]] = field(default_factory=list)  # (level, text)
+    event_walls: list[float | None] = field(default_factory=list)  # wall time of each event, s since the epoch
+    walls: dict[str, dict[int, float]] = field(default_factory=lambda: defaultdict(dict))  # entity -> tick -> s
 
     def scalar(self, entity: str) -> dict[int, tuple[float, float]]:
         """tick -> (sim_time s, value)."""
@@ -56,12 +58,19 @@ def read(path: Path) -> Recording:
             target = rec.series[entity]
             for tick, t_ns, v in zip(ticks, times, values, strict=True):
                 target[tick] = (t_ns / 1e9, v[0])
+            if "wall_time" in names:
+                walls = rec.walls[entity]
+                for tick, w_ns in zip(ticks, batch.column("wall_time").cast("int64").to_pylist(), strict=True):
+                    walls[tick] = w_ns / 1e9
         elif "TextDocument:text" in names:
             rec.texts[entity].extend(t[0] for t in batch.column("TextDocument:text").to_pylist())
         elif "TextLog:text" in names:
             levels = batch.column("TextLog:level").to_pylist()
-            for level, text in zip(levels, batch.column("TextLog:text").to_pylist(), strict=True):
+            n = len(levels)
+            walls = batch.column("wall_time").cast("int64").to_pylist() if "wall_time" in names else [None] * n
+            for level, text, w_ns in zip(levels, batch.column("TextLog:text").to_pylist(), walls, strict=True):
                 rec.events.append(((level or [""])[0], text[0]))
+                rec.event_walls.append(w_ns / 1e9 if w_ns is not None else None)
     return rec
 
 

@@ -2,10 +2,16 @@
 
 Time series are buffered and sent with `send_columns` in batches: one log call per
 scalar per tick would cost more CPU than the whole control loop.
+
+Besides `tick` and `sim_time` every row carries `wall_time`: when its publisher sent the
+message (its Zenoh timestamp; for an event, the emitter's `wall_time`), or when the
+recorder got it where there is no stamp. Fault latencies are measured on it, against the
+wall time of a kill, since sim time says nothing about a hung process.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +22,7 @@ from services.sim.scene import Scene
 from services.vehicle import Vehicle
 
 FLUSH_ROWS = 400
+FLUSH_EVERY_S = 0.5  # and at least this often: a killed recorder loses at most this much of the run
 TRACK_EVERY_S = 0.3  # the paper's Fig. 4: a body point every 0.3 s
 
 
@@ -57,6 +64,7 @@ class Series:
         self.ticks: list[int] = []
         self.times: list[float] = []
         self.values: list[float] = []
+        self.walls: list[float] = []
 
 
 class RrdWriter:
@@ -66,6 +74,8 @@ class RrdWriter:
         self.rec.save(path, default_blueprint=blueprint(len(vehicle.wheels)))
         self.series: dict[str, Series] = {}
         self.rows = 0
+        self.flushed_at = time.monotonic()
+        self.wall: float | None = None  # the current message's send time; None: now
         self.track: list[list[float]] = []
         self.next_track_t = 0.0
         self._static_world(scene)
@@ -117,8 +127,9 @@ class RrdWriter:
         s.ticks.append(tick)
         s.times.append(t)
         s.values.append(value)
+        s.walls.append(self.wall if self.wall is not None else time.time())
         self.rows += 1
-        if self.rows >= FLUSH_ROWS * 40:
+        if self.rows >= FLUSH_ROWS * 40 or time.monotonic() - self.flushed_at >= FLUSH_EVERY_S:
             self.flush()
 
     def poses(self, names: list[str], tick: int, t: float, poses: list[list[float]]) -> None:
@@ -133,9 +144,13 @@ class RrdWriter:
             self.next_track_t += TRACK_EVERY_S
             self.rec.log("world/track", rr.Points3D(self.track, radii=[0.01], colors=[[220, 40, 40]]))
 
-    def text(self, tick: int | None, t: float | None, entity: str, text: str, level: str) -> None:
+    def text(
+        self, tick: int | None, t: float | None, entity: str, text: str, level: str, wall: float | None = None
+    ) -> None:
         if tick is not None:
             self._time(tick, t or 0.0)
+        wall = wall if wall is not None else self.wall
+        self.rec.set_time("wall_time", timestamp=wall if wall is not None else time.time())
         self.rec.log(entity, rr.TextLog(text, level=level.upper() if level != "critical" else "CRITICAL"))
 
     def static_text(self, entity: str, text: str, media_type: str = "text/markdown") -> None:
@@ -150,13 +165,16 @@ class RrdWriter:
                 indexes=[
                     rr.TimeColumn("tick", sequence=np.asarray(s.ticks, dtype=np.int64)),
                     rr.TimeColumn("sim_time", duration=np.asarray(s.times, dtype=np.float64)),
+                    rr.TimeColumn("wall_time", timestamp=np.asarray(s.walls, dtype=np.float64)),
                 ],
                 columns=rr.Scalars.columns(scalars=np.asarray(s.values, dtype=np.float64)),
             )
             s.ticks.clear()
             s.times.clear()
             s.values.clear()
+            s.walls.clear()
         self.rows = 0
+        self.flushed_at = time.monotonic()
 
     def close(self) -> None:
         self.flush()

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import math
+import threading
+import time
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -29,6 +31,8 @@ from services.vehicle import load_vehicle
 from stack.node import Node, NodeContext
 
 RECORDING = "recording.rrd"
+DRAIN_QUIET_S = 0.2  # on close, wait until nothing arrived for this long ...
+DRAIN_MAX_S = 1.5  # ... but no longer than this, well inside the runner's 3 s shutdown grace
 
 
 class Settings(BaseModel):
@@ -52,10 +56,17 @@ class Recorder(Node):
         self.gaps: dict[str, int] = {}
         self.phase: str | None = None
         self.closed = False
+        self.last_arrival = time.monotonic()
+        self.lock = threading.Lock()
 
-    def on_message(self, key: str, msg: Message, seq: int | None) -> None:
-        if self.closed:
-            return
+    def on_message(self, key: str, msg: Message, seq: int | None, wall: float | None = None) -> None:
+        with self.lock:
+            self.last_arrival = time.monotonic()
+            if not self.closed:
+                self._record(key, msg, seq, wall)
+
+    def _record(self, key: str, msg: Message, seq: int | None, wall: float | None) -> None:
+        self.writer.wall = wall
         self.counts[key] = self.counts.get(key, 0) + 1
         self._sequence(key, seq)
         handler = self._handlers.get(type(msg))
@@ -122,7 +133,7 @@ class Recorder(Node):
     def _event(self, key: str, m: Event) -> None:
         self.summary.event(m.kind, m.level, m.source, m.text, m.tick, m.data)
         t = m.tick * self.dt if m.tick is not None else None
-        self.writer.text(m.tick, t, "events", f"{m.source}: {m.kind} {m.text}".rstrip(), m.level)
+        self.writer.text(m.tick, t, "events", f"{m.source}: {m.kind} {m.text}".rstrip(), m.level, m.wall_time)
         if m.kind == "run.finished" and m.tick is not None:
             self.writer.static_text("run/finished", json.dumps({"tick": m.tick, **m.data}), "application/json")
 
@@ -140,10 +151,20 @@ class Recorder(Node):
         RunInfo: _other,
     }
 
+    def _drain(self) -> None:
+        """A busy recorder runs behind the run: what is still on its way (the fault that ended the
+        run, the nodes' last events) must reach the file before it is closed."""
+        deadline = time.monotonic() + DRAIN_MAX_S
+        while time.monotonic() < deadline and time.monotonic() - self.last_arrival < DRAIN_QUIET_S:
+            time.sleep(0.02)
+
     def close(self) -> None:
         if self.closed:
             return
-        self.closed = True
+        self._drain()
+        with self.lock:
+            self.closed = True
+        self.writer.wall = None
         result = self.summary.result()
         result["messages"] = dict(sorted(self.counts.items()))
         result["gaps"] = sum(self.gaps.values())

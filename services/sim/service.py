@@ -44,4 +44,4 @@ def build(ctx: NodeContext) -> Node:
         seed=compose.seed,
     )
     max_age = ctx.settings.command_max_age_periods / compose.rates.control_hz
-    return PlantNode(ctx, plant, len(vehicle.wheels), max_age)
+    return PlantNode(ctx, plant, len(vehicle.wheels), max_age, vehicle.motor.torque_limit)

@@ -7,11 +7,12 @@ late, as every non-plant input does in lockstep.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from schemas.messages import BodyCommand, BodyState, EStop, SupervisorStatus, WheelReference
+from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReference
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import Input, Node, NodeContext, Output
 
@@ -65,12 +66,17 @@ class Supervisor(Node):
         self.rates: list[float] | None = None
         self.pitch_rate = 0.0
         self.lost: list[str] = []
+        self.resumable = False  # a safe stop for lost nodes that the launcher restarts; an e-stop is final
+        self.resumed_at = 0.0  # sim time of the last resume: the start ramp runs again from there
+        self.last_resume: Resume | None = None
+        self.lock = threading.Lock()  # liveliness arrives on Zenoh's thread, steps on the runner's
         self.next_progress_t = PROGRESS_EVERY_S
         self.watches_liveliness = True
         self.inputs = [
             Input("body", BodyState, "body/state", trigger=True),
             Input("estop", EStop, "estop", waited=False),
             Input("command", BodyCommand, "body/command", waited=False),
+            Input("resume", Resume, "resume", waited=False),
         ]
         self.outputs = [
             Output("ref", WheelReference, "wheel/{wheel}/ref"),
@@ -78,14 +84,34 @@ class Supervisor(Node):
         ]
 
     def on_liveliness(self, node_id: str, alive: bool) -> None:
-        if not alive:
+        """A lost node is a safe stop at once, not at the next step: in lockstep a dead drive
+        stalls the plant, so there may be no next step to report it from."""
+        with self.lock:
+            if alive:
+                self.lost = [n for n in self.lost if n != node_id]
+                return
             self.lost.append(node_id)
+            if self.phase in ("fault", "done"):
+                return
+            service = self.ctx.compose.services.get(node_id.split(".")[0])
+            restarts = service is not None and service.restart.policy == "on-failure"
+            self.resumable = restarts and self.ctx.compose.mode == "realtime"
+            why = f"lost node {node_id}"
+            self.phase, self.fault = "fault", why
+            # critical ends the run; a node the launcher restarts leaves it safely stopped until a resume
+            level = "error" if self.resumable else "critical"
+            self.emit("fault.safe_stop", why, level=level, node=node_id, resumable=self.resumable)
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
+        with self.lock:
+            return self._step(tick, inputs)
+
+    def _step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
         body: BodyState = inputs["body"]
         if body is None:
             return self._outputs(tick, 0.0, [0.0] * len(self.vehicle.wheels), 0.0)
         self._safety(tick, inputs["estop"])
+        self._resume(tick, body, inputs["resume"])
         self._update_rates(body)
         travelled = self._travelled(body)
         scale = self._mission(tick, body, travelled)
@@ -115,14 +141,26 @@ class Supervisor(Node):
     def _safety(self, tick: int, estop: EStop | None) -> None:
         if self.phase == "fault":
             return
-        why = None
         if estop is not None:
             why = f"e-stop from {estop.source}: {estop.reason}"
-        elif self.lost:
-            why = f"lost node {', '.join(self.lost)}"
-        if why is not None:
-            self.phase, self.fault = "fault", why
+            self.phase, self.fault, self.resumable = "fault", why, False
             self.emit("fault.safe_stop", why, level="critical", tick=tick)
+
+    def _resume(self, tick: int, body: BodyState, resume: Resume | None) -> None:
+        """The operator's resume leaves a recoverable safe stop once every lost node is back."""
+        if resume is None or resume is self.last_resume:
+            return
+        self.last_resume = resume
+        if self.phase != "fault" or not self.resumable or self.lost:
+            why = (
+                "not stopped"
+                if self.phase != "fault"
+                else (f"waiting for {', '.join(self.lost)}" if self.lost else f"not resumable ({self.fault})")
+            )
+            self.emit("resume.refused", f"from {resume.source}: {why}", level="warning", tick=tick)
+            return
+        self.emit("run.resumed", f"from {resume.source}: {resume.reason} (was: {self.fault})", tick=tick)
+        self.phase, self.fault, self.resumed_at = "driving", None, body.t
 
     def _update_rates(self, body: BodyState) -> None:
         """Finite differences of the configuration, low-passed: what the body's shape is doing."""
@@ -157,7 +195,7 @@ class Supervisor(Node):
             text = "climbed the step" if self.climbed else ("drive done" if ok else "did not climb in time")
             self.emit("run.finished", text, tick=tick, ok=ok, climbed=self.climbed, t=body.t, distance=travelled)
         ramp = self.s.ramp_s
-        up = min(1.0, body.t / ramp) if ramp > 0 else 1.0
+        up = min(1.0, (body.t - self.resumed_at) / ramp) if ramp > 0 else 1.0
         if self.phase == "driving":
             return up
         if self.phase == "stopping":
