@@ -163,7 +163,7 @@ def table(rows: list[dict]) -> str:
         lat = r["latency"]
         zero = fmt(lat["zero_ms"])
         if lat["zero_ms"] is None and lat["last_state_ms"] is not None:
-            zero = f"plant gone (last state {fmt(lat['last_state_ms'])})"
+            zero = f"no plant tick after the stop (last {fmt(lat['last_state_ms'])})"
         by = lat["detected_by"].split(":")[0] + ": " + (lat["detected_by"].split(" ")[1:2] or [""])[0]
         lines.append(
             f"| {r['fault']} | {r['mode']} | {fmt(lat['detected_ms'])} | {by} | {zero} | {r['outcome']} "

@@ -137,3 +137,103 @@ def test_a_dead_or_hung_service_stops_every_wheel_and_fails_the_run(tmp_path, re
         ).as_dict()
     )
     assert_bounds(lat, sig, plant_killed=kind == "sim")
+
+
+def loads_between(probe: Probe, start: float, end: float) -> list[float]:
+    rows = probe.snapshot().loads.values()
+    return [load for wheels in rows for wall, load in wheels.values() if start <= wall <= end]
+
+
+def test_a_restarted_drive_leaves_the_run_safely_stopped_until_the_operator_resumes(tmp_path, reap):
+    """One run, two faults: drive.3 killed, then drive.5 hung; each time the launcher restarts it
+    (the hung one killed first, by PID), torque stays zero, and `holostep resume` drives on."""
+    restart = ["--set", "drive.restart={policy: on-failure, max_restarts: 2}"]
+    proc, probe = start(tmp_path, reap, *REALTIME, *restart)
+    endpoint = json.loads((tmp_path / "router.json").read_text())["endpoints"][0]
+    first = pids(tmp_path)
+    walls: list[tuple[str, signal.Signals, float, float]] = []
+    try:
+        time.sleep(DRIVING_S)
+        for node_id, sig in (("drive.3", signal.SIGKILL), ("drive.5", signal.SIGSTOP)):
+            kill_wall = kill(pids(tmp_path)[node_id], sig)
+            wait_for_line(proc, f"{node_id} rejoined the run", timeout=60)
+            time.sleep(0.3)
+            stopped_until = time.time()
+            res = holostep("resume", "--robot", ROBOT, "--connect", endpoint, "--reason", f"{node_id} is back")
+            assert res.returncode == 0, res.stderr
+            resumed = probe.wait_for_event("run.resumed", after=kill_wall, timeout=10)
+            assert node_id in resumed[2]
+            time.sleep(1.0)
+            moving = loads_between(probe, resumed[0], time.time())
+            assert any(v != 0.0 for v in moving), "no torque after the resume"
+            walls.append((node_id, sig, kill_wall, stopped_until))
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        probe.close()
+        reap_pid(first["drive.5"])
+    assert proc.returncode == 130, out[-3000:]
+    assert not alive(first["drive.3"]) and not alive(first["drive.5"])
+    assert pids(tmp_path)["drive.3"] != first["drive.3"] and pids(tmp_path)["drive.5"] != first["drive.5"]
+    assert [n for n, p in pids(tmp_path).items() if alive(p)] == []
+    rrd = tmp_path / "recording.rrd"
+    checked = verify(rrd)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    timeline = from_recording(read(rrd), N)
+    shown = [text for _, _, text in timeline.events]
+    for node_id, sig, kill_wall, stopped_until in walls:
+        assert any("fault.safe_stop" in t and node_id in t for t in shown), shown[-20:]
+        assert any("node.restarted" in t and node_id in t for t in shown), shown[-20:]
+        lat = measure(timeline, kill_wall, N, until=stopped_until)
+        ROWS.append(
+            Row(
+                fault=f"drive {sig.name}, restart on-failure",
+                mode="realtime",
+                source="recording",
+                latency=lat,
+                outcome="restarted, stopped until `holostep resume`, then drove on",
+                exit_code=proc.returncode,
+                probe=measure(probe.snapshot(), kill_wall, N, until=stopped_until),
+            ).as_dict()
+        )
+        assert_bounds(lat, sig, plant_killed=False)
+
+
+def test_lockstep_a_hung_drive_is_a_timeout_fault_with_zero_torque_never_a_hang(tmp_path, reap):
+    """A lease longer than the lockstep timeout, so the plant's own timeout is what sees it."""
+    sets = ["--set", "timeouts.lease_s=5", "--set", "timeouts.lockstep_s=1"]
+    proc, probe = start(tmp_path, reap, *sets)
+    pid = pids(tmp_path)["drive.3"]
+    try:
+        time.sleep(DRIVING_S + 1.0)  # lockstep runs slower than the wall clock: let it get moving
+        kill_wall = kill(pid, signal.SIGSTOP)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        probe.close()
+        reap_pid(pid)
+    assert proc.returncode == 1, out[-3000:]
+    assert "fault.timeout" in out and "no commands within 1 s" in out, out[-3000:]
+    assert [n for n, p in pids(tmp_path).items() if alive(p)] == []
+    rrd = tmp_path / "recording.rrd"
+    checked = verify(rrd)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    timeline = from_recording(read(rrd), N)
+    assert any("sim: fault.timeout" in t and "no commands" in t for _, _, t in timeline.events)
+    assert any("sim: plant.zero_torque" in t for _, _, t in timeline.events)
+    lat = measure(timeline, kill_wall, N)
+    ROWS.append(
+        Row(
+            fault="drive SIGSTOP, lockstep_s 1, lease 5 s",
+            mode="lockstep",
+            source="recording",
+            latency=lat,
+            outcome="sim frozen from the stop; plant timeout latched zero torque; exit 1",
+            exit_code=proc.returncode,
+            probe=measure(probe.snapshot(), kill_wall, N),
+        ).as_dict()
+    )
+    assert lat.moving_before and lat.detected_ms is not None
+    # the timeout runs from when the plant began to wait for the tick, up to a period before the stop
+    # whichever waits on drive.3 first (the plant for its command, the estimator for its report)
+    assert "fault.timeout" in lat.detected_by and lat.detected_ms <= 1000.0 + KILL_BOUND_MS, lat
+    assert lat.zero_ms is None and lat.last_state_ms is not None and lat.last_state_ms <= KILL_BOUND_MS, lat
