@@ -21,4 +21,6 @@ class Message(BaseModel):
 class Ticked(Message):
     """A message that belongs to one control tick: the unit lockstep waits on."""
 
-    tick: int = Field(ge=0, description="control tick the message belongs to")
+    # bounded to int64: a recording's tick timeline is int64, and one tick of 10**30 (found by the
+    # fuzz test) broke every later write of the recorder's scalar batches
+    tick: int = Field(ge=0, lt=2**63, description="control tick the message belongs to")

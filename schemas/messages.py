@@ -97,7 +97,7 @@ class Event(Message):
     level: Literal["debug", "info", "warning", "error", "critical"] = "info"
     text: str = ""
     wall_time: float = Field(description="emitter's wall clock, s since the epoch")
-    tick: int | None = Field(None, ge=0, description="tick it refers to, if any")
+    tick: int | None = Field(None, ge=0, lt=2**63, description="tick it refers to, if any")
     data: dict[str, Any] = Field(default_factory=dict)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from schemas.messages import BodyState, EStop, Resume
+from schemas.messages import BodyCommand, BodyState, EStop, Resume
 from services.supervisor.service import Settings, Supervisor
 from services.vehicle import flat_wheel_speeds, load_vehicle
 from stack.compose import load
@@ -124,3 +124,21 @@ def test_backward_drives_toward_negative_x(tmp_path):
     vehicle = load_vehicle(node.ctx.compose.vehicle)
     out = step(node, 400, 2.0)
     assert [r.v_ref for r in out["ref"]] == pytest.approx(flat_wheel_speeds(vehicle, -0.25, 0.0, 0.0))
+
+
+def test_a_body_command_past_the_limits_is_refused_and_the_last_good_one_kept(tmp_path):
+    node, events = supervisor(tmp_path, twist=[0.2, 0.0, 0.0], ramp_s=0.1)
+    good = node.step(
+        300, {"body": body(300, 1.5), "estop": None, "resume": None, "command": BodyCommand(vx=0.1, vy=0.0, wz=0.0)}
+    )
+    mad = BodyCommand(vx=1e300, vy=0.0, wz=0.0)
+    out = node.step(301, {"body": body(301, 1.505), "estop": None, "resume": None, "command": mad})
+    assert [r.v_ref for r in out["ref"]] == pytest.approx([r.v_ref for r in good["ref"]])
+    assert [k for k, _, _ in events].count("input.refused") == 1
+
+
+def test_a_body_state_of_another_vehicle_is_refused(tmp_path):
+    node, events = supervisor(tmp_path)
+    wrong = BodyState(tick=3, t=0.015, link_angles=[0.0] * 5, pitch=0.0, roll=0.0)
+    assert node.step(3, {"body": wrong, "estop": None, "resume": None, "command": None}) == {}
+    assert [k for k, _, _ in events] == ["input.refused"]

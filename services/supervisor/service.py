@@ -16,6 +16,8 @@ from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorSt
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import Input, Node, NodeContext, Output
 
+REFUSED_EVENTS_IN_FULL = 20  # then one in REFUSED_EVENT_EVERY, as the runner does for rejected payloads
+REFUSED_EVENT_EVERY = 100
 PROGRESS_EVERY_S = 1.0  # sim time between progress events: a person watching a run sees it move
 
 
@@ -29,6 +31,8 @@ class Settings(BaseModel):
     max_tilt: float = Field(0.6, gt=0, description="rad of pitch or roll beyond which the body is not upright")
     on_top_margin: float = Field(0.05, ge=0, description="m the rear wheels must be past the step face")
     rate_filter: float = Field(0.2, gt=0, le=1, description="low-pass factor on link and pitch rates")
+    max_command_speed: float = Field(2.0, gt=0, description="m/s; an operator's body command beyond it is refused")
+    max_command_yaw_rate: float = Field(4.0, gt=0, description="rad/s; the same for its yaw rate")
     kinematics: Literal["flat", "configuration", "rates"] = Field(
         "rates", description="flat: ignore the links; configuration: link angles; rates: angles and their rates"
     )
@@ -69,6 +73,9 @@ class Supervisor(Node):
         self.resumable = False  # a safe stop for lost nodes that the launcher restarts; an e-stop is final
         self.resumed_at = 0.0  # sim time of the last resume: the start ramp runs again from there
         self.last_resume: Resume | None = None
+        self.refused = 0  # well-formed inputs refused: body states not of this vehicle, commands past the limits
+        self.command: BodyCommand | None = None  # the operator's last accepted body command
+        self.last_command: BodyCommand | None = None
         self.lock = threading.Lock()  # liveliness arrives on Zenoh's thread, steps on the runner's
         self.next_progress_t = PROGRESS_EVERY_S
         self.watches_liveliness = True
@@ -110,6 +117,11 @@ class Supervisor(Node):
         body: BodyState = inputs["body"]
         if body is None:
             return self._outputs(tick, 0.0, [0.0] * len(self.vehicle.wheels), 0.0)
+        why = self._misfit(body)
+        if why is not None:
+            # well-formed but not of this vehicle (a peer with another vehicle file, a rogue): refuse it
+            self._refuse(f"body/state: {why}", tick)
+            return {}
         self._safety(tick, inputs["estop"])
         self._resume(tick, body, inputs["resume"])
         self._update_rates(body)
@@ -132,11 +144,32 @@ class Supervisor(Node):
         )
         return self._outputs(tick, body.t, refs, travelled)
 
+    def _misfit(self, body: BodyState) -> str | None:
+        links = len(self.vehicle.links)
+        if body.link_angles is not None and len(body.link_angles) != links:
+            return f"{len(body.link_angles)} link angles, the vehicle has {links} links"
+        if body.pose is not None and len(body.pose) != 7:
+            return f"pose has {len(body.pose)} numbers, not 7 (x, y, z, qx, qy, qz, qw)"
+        return None
+
     def _twist(self, command: BodyCommand | None) -> tuple[float, float, float]:
-        if command is not None:
-            return command.vx, command.vy, command.wz
+        """The operator's command if it is within the limits, else the last accepted one (refused, logged)."""
+        if command is not None and command is not self.last_command:
+            self.last_command = command
+            s = self.s
+            if math.hypot(command.vx, command.vy) <= s.max_command_speed and abs(command.wz) <= s.max_command_yaw_rate:
+                self.command = command
+            else:
+                self._refuse(f"body/command ({command.vx:g}, {command.vy:g}, {command.wz:g}) beyond the limits")
+        if self.command is not None:
+            return self.command.vx, self.command.vy, self.command.wz
         vx, vy, wz = self.twist
         return vx, vy, wz
+
+    def _refuse(self, why: str, tick: int | None = None) -> None:
+        self.refused += 1
+        if self.refused <= REFUSED_EVENTS_IN_FULL or self.refused % REFUSED_EVENT_EVERY == 0:
+            self.emit("input.refused", why, level="warning", tick=tick, count=self.refused)
 
     def _safety(self, tick: int, estop: EStop | None) -> None:
         if self.phase == "fault":
@@ -214,6 +247,9 @@ class Supervisor(Node):
 
     def _outputs(self, tick: int, t: float, refs: list[float], travelled: float) -> dict[str, Any]:
         if self.phase in ("fault", "done"):
+            refs = [0.0] * len(refs)
+        elif not all(math.isfinite(v) for v in refs):
+            self._refuse(f"non-finite wheel references from the body state of tick {tick}: zero instead", tick)
             refs = [0.0] * len(refs)
         return {
             "ref": [WheelReference(tick=tick, wheel=i, v_ref=v) for i, v in enumerate(refs)],

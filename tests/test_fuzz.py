@@ -1,0 +1,163 @@
+"""Bad input refused: 10,000 generated payloads at every key the default set subscribes to, mid-run.
+
+A real run (realtime, so rogue commands meet a plant that applies the newest one), a real
+router, a Zenoh client that puts the payloads reliably (none lost on the way, so every one
+must be counted). No node may crash; every refusal is counted per key in the nodes'
+`node.stopped` events; no applied torque is ever non-finite or beyond the motor limit, and
+each clamp is logged by the plant.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import signal
+import threading
+import time
+from collections import Counter
+
+import pytest
+import zenoh
+
+from schemas.codec import SchemaError, decode
+from schemas.messages import Event, WheelState
+from services.vehicle import load_vehicle
+from stack.session import open_client
+from tests.conftest import ROOT, alive, pids, start_holostep, wait_for_line
+from tests.fuzz import accepted_as, accepted_by_recorder, generate, keys_of_default_set
+
+pytestmark = pytest.mark.slow
+
+COUNT = 10_000
+ROBOT = "step125"
+NS = f"holostep/{ROBOT}"
+QUIET_S = 1.5
+CATCH_UP_S = 40.0
+
+
+def subscribers(rel: str) -> list[str]:
+    """Node ids of compose/step125.yaml that subscribe to a key (besides the recorder's `**`)."""
+    parts = rel.split("/")
+    if rel == "run/start":
+        return ["sim", *(f"drive.{i}" for i in range(7)), "estimator", "supervisor"]
+    if parts[0] == "wheel":
+        leaf, i = parts[2], parts[1]
+        return {"command": ["sim"], "state": [f"drive.{i}"], "ref": [f"drive.{i}"], "report": ["estimator"]}[leaf]
+    return {
+        "slip/estimate": [f"drive.{i}" for i in range(7)],
+        "supervisor/status": [f"drive.{i}" for i in range(7)],
+        "body/state": ["supervisor"],
+        "body/command": ["supervisor"],
+        "estop": ["sim", "supervisor"],
+        "resume": ["supervisor"],
+        "event/fuzz": [],
+    }[rel]
+
+
+def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_motor(tmp_path, reap):
+    limit = load_vehicle(ROOT / "compose/vehicles/default.yaml").motor.torque_limit
+    payloads = generate(COUNT)
+    types = keys_of_default_set()
+    proc = start_holostep(
+        "up", "compose/step125.yaml", "--set", "mode=realtime", "--set", "supervisor.time_limit_s=300",
+        "--run-dir", str(tmp_path),
+    )  # fmt: skip
+    reap.append(proc)
+    wait_for_line(proc, "run started", timeout=120)
+    # the launcher prints every refusal event: read its output all along, or a full pipe stalls it
+    lines: list[str] = []
+    pump = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    pump.start()
+    children = pids(tmp_path)
+    endpoints = json.loads((tmp_path / "router.json").read_text())["endpoints"]
+    session = open_client(endpoints)
+    stopped: dict[str, Event] = {}
+    crashed: list[Event] = []
+    clamped: list[Event] = []
+    loads: list[float] = []
+    heard = [time.monotonic()]  # the last refusal event any node sent
+
+    def on_event(sample: zenoh.Sample) -> None:
+        ev = decode(sample.payload.to_bytes(), sample.encoding, Event)
+        if ev.kind == "node.stopped":
+            stopped[ev.source] = ev
+        elif ev.kind == "node.crashed":
+            crashed.append(ev)
+        elif ev.kind == "input.rejected":
+            heard[0] = time.monotonic()
+        elif ev.kind == "command.clamped":
+            clamped.append(ev)
+
+    def on_state(sample: zenoh.Sample) -> None:
+        """The plant's states, and the fuzz's own that parse (small values: they cannot hide a breach)."""
+        with contextlib.suppress(SchemaError):
+            loads.append(decode(sample.payload.to_bytes(), sample.encoding, WheelState).load)
+
+    subs = [
+        session.declare_subscriber(f"{NS}/event/**", on_event),
+        session.declare_subscriber(f"{NS}/wheel/*/state", on_state),
+    ]
+    pubs = {
+        rel: session.declare_publisher(
+            f"{NS}/{rel}", congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
+        )
+        for rel in types
+    }
+    try:
+        time.sleep(1.0)
+        started = time.monotonic()
+        for p in payloads:
+            pubs[p.key].put(p.data, encoding=zenoh.Encoding(p.encoding))
+        sent_s = time.monotonic() - started
+        # The recorder works through the burst seconds after it was sent (each node sends an event for
+        # every refusal up to 100 per key, then every 100th): wait until the refusal events stop.
+        while time.monotonic() - heard[0] < QUIET_S and time.monotonic() - started < CATCH_UP_S:
+            time.sleep(0.1)
+        caught_up_s = time.monotonic() - started
+        running = [n for n, pid in children.items() if alive(pid)]
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+        pump.join(timeout=10)
+        out = "".join(lines)
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        for pub in pubs.values():
+            pub.undeclare()
+        session.close()
+    assert running == list(children), (
+        f"died during the fuzz: {set(children) - set(running)}; "
+        + "".join(line for line in lines if "holostep:" in line or "critical" in line)[-3000:]
+    )
+    assert proc.returncode == 130, out[-3000:]
+    assert crashed == [], crashed
+    assert set(stopped) == set(children), f"no node.stopped from {set(children) - set(stopped)}"
+
+    want: dict[str, Counter] = {node: Counter() for node in children}
+    kinds = Counter(p.kind for p in payloads)
+    refused = 0
+    for p in payloads:
+        key = f"{NS}/{p.key}"
+        ok = accepted_as(p, types[p.key])
+        refused += not ok
+        for node in subscribers(p.key):
+            want[node][key] += not ok
+        want["recorder"][key] += (not accepted_by_recorder(p)) + (p.key == "run/start" and not ok)
+    got = {node: Counter(ev.data["rejected"]) for node, ev in stopped.items()}
+    for node in children:
+        want[node] = +want[node]
+        assert got[node] == want[node], f"{node}: counted {dict(got[node])}, sent {dict(want[node])}"
+
+    assert all(math.isfinite(v) and abs(v) <= limit for v in loads), "a torque beyond the motor limit was applied"
+    extreme_cmds = [p for p in payloads if p.kind == "extreme" and p.key.endswith("/command")]
+    assert extreme_cmds and clamped, "absurd torque commands were sent; the plant logged no clamp"
+    assert all(abs(ev.data["applied"]) in (0.0, limit) for ev in clamped)
+    total = {node: sum(c.values()) for node, c in got.items()}
+    print(
+        f"\nfuzz: {COUNT} payloads sent in {sent_s:.1f} s, every node through them {caught_up_s:.1f} s after; "
+        f"over {len(types)} keys, {refused} invalid for their key's type; "
+        f"by class {dict(kinds)}\nrefusals counted per node {total}\n"
+        f"plant clamps logged: {len(clamped)} (last count {clamped[-1].data['count']}); "
+        f"{len(loads)} wheel states heard, max |applied torque| {max(map(abs, loads)):.3f} N m (limit {limit:g})"
+    )

@@ -1,0 +1,46 @@
+"""The plant node with the real pybullet sim: the last hop refuses torque no motor can give."""
+
+from __future__ import annotations
+
+import pytest
+
+from schemas.messages import WheelCommand
+from services.sim import service as sim_service
+from stack.compose import load
+from stack.node import NodeContext
+
+
+@pytest.fixture
+def plant(tmp_path):
+    compose = load("compose/step125.yaml")
+    settings = sim_service.Settings.model_validate(compose.services["sim"].settings)
+    node = sim_service.build(NodeContext("sim", 0, 1, settings, compose, tmp_path))
+    events = []
+    node.emit = lambda kind, text="", level="info", tick=None, **data: events.append((kind, level, data))
+    yield node, events
+    node.close()
+
+
+def commands(torques):
+    return [WheelCommand(tick=0, wheel=i, torque=t) for i, t in enumerate(torques)]
+
+
+def test_torque_beyond_the_motor_limit_is_clamped_and_logged(plant):
+    node, events = plant
+    limit = node.torque_limit
+    node.step(0, {"commands": None, "estop": None})
+    out = node.step(1, {"commands": commands([1e300, -1e300, 2 * limit, 0.5, 0, 0, 0]), "estop": None})
+    loads = [s.load for s in out["state"]]
+    assert all(abs(v) <= limit for v in loads)
+    assert loads[0] > 0 > loads[1], "clamped to the limit with the command's sign, not zeroed"
+    clamps = [d for k, _, d in events if k == "command.clamped"]
+    assert [(d["wheel"], d["applied"]) for d in clamps] == [(0, limit), (1, -limit), (2, limit)]
+
+
+def test_a_lockstep_timeout_latches_zero_torque(plant):
+    node, events = plant
+    node.step(0, {"commands": None, "estop": None})
+    node.on_fault(1, "tick 1: no commands within 5 s")
+    out = node.step(1, {"commands": commands([2.0] * 7), "estop": None})
+    assert [s.load for s in out["state"]] == [0.0] * 7
+    assert ("plant.zero_torque", "error") in [(k, lv) for k, lv, _ in events]
