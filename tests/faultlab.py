@@ -157,16 +157,21 @@ def fmt(ms: float | None) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    head = "| fault | mode | detected | by | every wheel's torque zero | outcome | exit | measured on |"
-    lines = [head, "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    head = (
+        "| fault | mode | detected | by | every wheel's torque zero | probe: detected, zero | outcome | exit "
+        "| measured on |"
+    )
+    lines = [head, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lat = r["latency"]
         zero = fmt(lat["zero_ms"])
         if lat["zero_ms"] is None and lat["last_state_ms"] is not None:
             zero = f"no plant tick after the stop (last {fmt(lat['last_state_ms'])})"
         by = lat["detected_by"].split(":")[0] + ": " + (lat["detected_by"].split(" ")[1:2] or [""])[0]
+        probe = r.get("probe") or {}
+        cross = f"{fmt(probe.get('detected_ms'))}, {fmt(probe.get('zero_ms'))}"
         lines.append(
-            f"| {r['fault']} | {r['mode']} | {fmt(lat['detected_ms'])} | {by} | {zero} | {r['outcome']} "
+            f"| {r['fault']} | {r['mode']} | {fmt(lat['detected_ms'])} | {by} | {zero} | {cross} | {r['outcome']} "
             f"| {r['exit_code']} | {r['source']} |"
         )
     return "\n".join(lines)
