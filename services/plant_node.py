@@ -6,7 +6,10 @@ a wheel whose command is older than `command_max_age` gets zero torque (deadman)
 
 The plant is the last hop before the motors, so it also refuses what no drive should
 send: a torque beyond the motor's limit is clamped to it, and a non-finite one is
-zero, each with a logged event.
+zero, each with a logged event. And it watches every node's liveliness: a lost node
+means zero torque from the next tick, without waiting for the supervisor's safe stop to
+travel through the drives (on a loaded machine those two hops took up to 70 ms); the
+hold ends when the supervisor, having reported the fault, drives again (a resume).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from schemas.messages import BodyState, EStop, WheelCommand, WheelState
+from schemas.messages import BodyState, EStop, SupervisorStatus, WheelCommand, WheelState
 from services.plant import Plant
 from stack.node import Input, Node, NodeContext, Output
 
@@ -49,7 +52,11 @@ class PlantNode(Node):
             )
         ]
         self.inputs.append(Input("estop", EStop, "estop", waited=False))
+        self.inputs.append(Input("status", SupervisorStatus, "supervisor/status", waited=False))
         self.estopped = False
+        self.watches_liveliness = True
+        self.held: str | None = None  # why torque is held at zero after a lost node
+        self.seen_fault = False  # the supervisor has reported it since: its next drive is a resume
         self.outputs = [
             Output("state", WheelState, "wheel/{wheel}/state"),
             Output("body", BodyState, "body/state"),
@@ -65,8 +72,9 @@ class PlantNode(Node):
             stop = getattr(self.plant, "estop", None)
             if stop is not None:
                 stop(estop.reason)
+        self._release(tick, inputs.get("status"))
         if tick > 0:
-            stopped = self.estopped or self.faulted
+            stopped = self.estopped or self.faulted or self.held is not None
             self.plant.write([0.0] * self.n if stopped else self._torques(tick, inputs["commands"]))
         sample = self.plant.read()
         for fault in sample.faults:
@@ -118,6 +126,21 @@ class PlantNode(Node):
                 count=self.clamped,
             )
         return safe
+
+    def on_liveliness(self, node_id: str, alive: bool) -> None:
+        if alive or self.held is not None:
+            return
+        self.held, self.seen_fault = f"lost node {node_id}", False
+        self.emit("plant.zero_torque", f"{self.held}: zero torque until the supervisor resumes", level="warning")
+
+    def _release(self, tick: int, status: SupervisorStatus | None) -> None:
+        if self.held is None or status is None:
+            return
+        if status.phase == "fault":
+            self.seen_fault = True
+        elif self.seen_fault:
+            self.emit("plant.released", f"the supervisor drives again (was: {self.held})", tick=tick)
+            self.held = None
 
     def on_fault(self, tick: int, reason: str) -> dict[str, Any]:
         """A lockstep tick whose commands did not come: zero torque from now on. A sim is frozen

@@ -192,7 +192,14 @@ class Launcher:
         )
         payload, encoding = encode(info)
         self.start_message = (payload, encoding)
-        session.put(keys.absolute(self.robot, keys.RUN_START), payload, encoding=encoding)
+        # blocking, not dropped: a run/start lost under load left a whole set idle (seen once, on a
+        # machine at load 12; that it was a drop is the likeliest cause, not a proven one)
+        session.put(
+            keys.absolute(self.robot, keys.RUN_START),
+            payload,
+            encoding=encoding,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
         self.running = True
         self.echo(f"holostep: all {len(self.children)} nodes ready; run started ({self.compose.mode})")
 
@@ -245,7 +252,12 @@ class Launcher:
             self.rejoining -= ready
         if ready and self.session is not None and self.start_message is not None:
             payload, encoding = self.start_message
-            self.session.put(keys.absolute(self.robot, keys.RUN_START), payload, encoding=encoding)
+            self.session.put(
+                keys.absolute(self.robot, keys.RUN_START),
+                payload,
+                encoding=encoding,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
             self.echo(f"holostep: {', '.join(sorted(ready))} rejoined the run")
 
     def _monitor(self) -> None:
@@ -328,8 +340,11 @@ class Launcher:
 
     def _stop(self, wave: list[Child]) -> None:
         running = [c for c in wave if c.proc.poll() is None]
+        with self.lock:
+            alive = set(self.alive)
         for child in running:
-            child.proc.send_signal(signal.SIGTERM)
+            # not yet signalled, still running, and its token gone: hung, and SIGTERM would wait stop_s for nothing
+            child.proc.send_signal(signal.SIGTERM if child.node_id in alive else signal.SIGKILL)
         deadline = time.monotonic() + self.compose.timeouts.stop_s
         for child in running:
             try:

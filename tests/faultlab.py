@@ -25,6 +25,9 @@ from services.recorder.inspect import Recording
 from stack.session import open_client
 
 FAULT_LEVELS = ("error", "critical")
+# "moving before the kill" looks at this many ticks (1 s at 200 Hz): on a loaded machine the drives'
+# deadman zeroes a late wheel now and then, so the last few ticks alone may all be zero
+BEFORE_TICKS = 200
 
 
 @dataclass
@@ -114,7 +117,7 @@ def measure(tl: Timeline, kill_wall: float, n_wheels: int, until: float | None =
     )
     if until is not None:
         rows = [r for r in rows if r[1] <= until]
-    before = [r for r in rows if r[1] < kill_wall][-20:]
+    before = [r for r in rows if r[1] < kill_wall][-BEFORE_TICKS:]
     after = [r for r in rows if r[1] >= kill_wall]
     zero = None
     for j, (_, wall, loads) in enumerate(after):

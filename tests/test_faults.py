@@ -39,7 +39,7 @@ KILL_BOUND_MS = 100.0
 HANG_BOUND_MS = LEASE_MS + KILL_BOUND_MS
 RERUN = str(Path(ROOT, ".venv/bin/rerun")) if Path(ROOT, ".venv/bin/rerun").exists() else "rerun"
 REALTIME = ["--set", "mode=realtime", "--set", "supervisor.time_limit_s=120"]
-DRIVING_S = 1.5  # before the kill: the vehicle is moving, some torque is nonzero
+DRIVING_S = 2.0  # before the kill: the vehicle is moving, some torque is nonzero
 
 ROWS: list[dict] = []
 

@@ -46,7 +46,7 @@ def subscribers(rel: str) -> list[str]:
         return {"command": ["sim"], "state": [f"drive.{i}"], "ref": [f"drive.{i}"], "report": ["estimator"]}[leaf]
     return {
         "slip/estimate": [f"drive.{i}" for i in range(7)],
-        "supervisor/status": [f"drive.{i}" for i in range(7)],
+        "supervisor/status": ["sim", *(f"drive.{i}" for i in range(7))],
         "body/state": ["supervisor"],
         "body/command": ["supervisor"],
         "estop": ["sim", "supervisor"],
