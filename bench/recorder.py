@@ -131,7 +131,8 @@ def one_rep(ticks: int, workdir: Path) -> dict:
         pending: dict[str, list] = {}
         for k in range(ticks):
             for rel, msg in tick_messages(k, k / 200):
-                pending.setdefault(source_of(rel), []).append((rel, stamp(rel), type(msg), encode(msg)[0]))
+                entry = (rel, stamp(rel), time.time(), type(msg), encode(msg)[0])
+                pending.setdefault(source_of(rel), []).append(entry)
             if (k + 1) % every == 0 or k == ticks - 1:
                 for source, entries in pending.items():
                     payload, enc = encode_batch(source, entries)

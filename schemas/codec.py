@@ -74,28 +74,33 @@ def tag(cls: type[Message]) -> str:
     return f"{cls.TYPE}/{cls.VERSION}"
 
 
-def encode_batch(source: str, entries: list[tuple[str, int, type[Message], bytes]]) -> tuple[bytes, zenoh.Encoding]:
+def encode_batch(
+    source: str, entries: list[tuple[str, int, float, type[Message], bytes]]
+) -> tuple[bytes, zenoh.Encoding]:
     """A TelemetryBatch spliced from payloads already encoded for their own keys, so nothing is
     serialized twice; the bytes are exactly what `TelemetryBatch` validates."""
     parts = [
-        b'[%s,%d,"%s",%s]' % (json.dumps(key).encode(), seq, tag(cls).encode(), body) for key, seq, cls, body in entries
+        b'[%s,%d,%r,"%s",%s]' % (json.dumps(key).encode(), seq, wall, tag(cls).encode(), body)
+        for key, seq, wall, cls, body in entries
     ]
     payload = b'{"source":' + json.dumps(source).encode() + b',"entries":[' + b",".join(parts) + b"]}"
     return payload, _ENCODINGS[TelemetryBatch]
 
 
-def decode_batch(payload: bytes, encoding: zenoh.Encoding | str) -> tuple[list[tuple[str, int, Message]], list[str]]:
-    """The batch's messages, each validated as its own type, and why any entry was refused: one
-    bad entry costs that entry, not its neighbours."""
+def decode_batch(
+    payload: bytes, encoding: zenoh.Encoding | str
+) -> tuple[list[tuple[str, int, float, Message]], list[str]]:
+    """The batch's messages, each validated as its own type, with its put's wall time, and why
+    any entry was refused: one bad entry costs that entry, not its neighbours."""
     batch = decode(payload, encoding, TelemetryBatch)
     good, bad = [], []
-    for key, seq, name, data in batch.entries:
+    for key, seq, wall, name, data in batch.entries:
         cls = _TAGS.get(name)
         if cls is None or cls is TelemetryBatch:
             bad.append(f"{key}: unknown entry type {name!r}")
             continue
         try:
-            good.append((key, seq, cls.model_validate(data)))
+            good.append((key, seq, wall, cls.model_validate(data)))
         except pydantic.ValidationError as exc:
             first = exc.errors()[0]
             bad.append(f"{key}: {cls.TYPE}: {'.'.join(str(p) for p in first['loc']) or 'payload'}: {first['msg']}")

@@ -23,9 +23,14 @@ class WheelState(Ticked):
 
 class WheelReference(Ticked):
     TYPE = "WheelReference"
-    VERSION = 1
+    VERSION = 2
     wheel: int = Field(ge=0, description="wheel index")
     v_ref: float = Field(description="rim speed reference, m/s")
+    torque_off: bool = Field(
+        False,
+        description="the supervisor's safe stop: torque off, not braking to v_ref (it rides on the "
+        "reference so that a drive needs no extra delivery per tick to hear it)",
+    )
 
 
 class WheelCommand(Ticked):
@@ -93,7 +98,7 @@ class Event(Message):
     level: Literal["debug", "info", "warning", "error", "critical"] = "info"
     text: str = ""
     wall_time: float = Field(description="emitter's wall clock, s since the epoch")
-    tick: int | None = Field(None, ge=0, description="tick it refers to, if any")
+    tick: int | None = Field(None, ge=0, lt=2**63, description="tick it refers to, if any")
     data: dict[str, Any] = Field(default_factory=dict)
 
 
@@ -101,6 +106,15 @@ class EStop(Message):
     TYPE = "EStop"
     VERSION = 1
     source: str = Field(description="who pressed it")
+    reason: str = ""
+
+
+class Resume(Message):
+    """The operator's go-ahead after a recoverable safe stop (a lost node that came back)."""
+
+    TYPE = "Resume"
+    VERSION = 1
+    source: str = Field(description="who resumed")
     reason: str = ""
 
 
@@ -122,8 +136,9 @@ class TelemetryBatch(Message):
     TYPE = "TelemetryBatch"
     VERSION = 1
     source: str = Field(description="node id that published the entries")
-    entries: list[tuple[str, int, str, dict[str, Any]]] = Field(
-        description="(key relative to the namespace, per-key sequence number, 'Type/version', message), in order"
+    entries: list[tuple[str, int, float, str, dict[str, Any]]] = Field(
+        description="(key relative to the namespace, per-key sequence number, wall time of its put in s since "
+        "the epoch, 'Type/version', message), in publishing order"
     )
 
 
@@ -137,6 +152,7 @@ ALL_TYPES: tuple[type[Message], ...] = (
     SupervisorStatus,
     Event,
     EStop,
+    Resume,
     RunInfo,
     TelemetryBatch,
 )

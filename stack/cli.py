@@ -133,13 +133,14 @@ def cmd_experiment_paper(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_estop(args: argparse.Namespace) -> int:
+def _send(args: argparse.Namespace, key: str, msg: object, what: str) -> int:
+    """One operator message: to `--connect` endpoints or the router of `--run-dir`, logged in as
+    the operator when that run is `--secure`."""
     import json
 
     import zenoh
 
     from schemas.codec import encode
-    from schemas.messages import EStop
     from stack import keys, security
     from stack.session import config
 
@@ -149,7 +150,7 @@ def cmd_estop(args: argparse.Namespace) -> int:
         try:
             endpoints += json.loads((run / "router.json").read_text())["endpoints"]
         except (OSError, ValueError, KeyError) as exc:
-            print(f"holostep: estop --run-dir {run}: no router.json ({exc})", file=sys.stderr)
+            print(f"holostep: {what} --run-dir {run}: no router.json ({exc})", file=sys.stderr)
             return EXIT_USAGE
         if (run / security.SECURE_DIR / security.USERS).is_file():
             login = {
@@ -157,21 +158,40 @@ def cmd_estop(args: argparse.Namespace) -> int:
                 "transport/auth/usrpwd/password": security.password(run, security.OPERATOR),
             }
     if not endpoints:
-        print("holostep: estop: give --connect ENDPOINT or --run-dir DIR", file=sys.stderr)
+        print(f"holostep: {what}: give --connect ENDPOINT or --run-dir DIR", file=sys.stderr)
         return EXIT_USAGE
     try:
         session = zenoh.open(config("client", connect=endpoints, extra=login))
     except zenoh.ZError as exc:
-        print(f"holostep: estop: no session on {', '.join(endpoints)}: {str(exc).split('!')[0]}", file=sys.stderr)
+        print(f"holostep: {what}: no session on {', '.join(endpoints)}: {str(exc).split('!')[0]}", file=sys.stderr)
         return 1
     try:
-        payload, encoding = encode(EStop(source="cli", reason=args.reason))
-        session.put(keys.absolute(args.robot, "estop"), payload, encoding=encoding)
+        payload, encoding = encode(msg)
+        session.put(keys.absolute(args.robot, key), payload, encoding=encoding)
         time.sleep(0.2)  # let the put leave before the session closes
     finally:
         session.close()
-    print(f"holostep: e-stop sent to holostep/{args.robot}")
     return 0
+
+
+def cmd_estop(args: argparse.Namespace) -> int:
+    from schemas.messages import EStop
+
+    rc = _send(args, "estop", EStop(source="cli", reason=args.reason), "estop")
+    if rc == 0:
+        print(f"holostep: e-stop sent to holostep/{args.robot}")
+    return rc
+
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    """After a recoverable safe stop (a restarted drive): the operator's go-ahead. The supervisor
+    refuses it, with an event, while a lost node is still missing or after an e-stop."""
+    from schemas.messages import Resume
+
+    rc = _send(args, "resume", Resume(source="cli", reason=args.reason), "resume")
+    if rc == 0:
+        print(f"holostep: resume sent to holostep/{args.robot} (the supervisor's events say whether it took)")
+    return rc
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
@@ -276,6 +296,13 @@ def parser() -> argparse.ArgumentParser:
     estop.add_argument("--run-dir", help="the run's dir: its router, and under --secure the operator's login")
     estop.add_argument("--reason", default="operator e-stop")
     estop.set_defaults(func=cmd_estop)
+
+    resume = sub.add_parser("resume", help="resume a run safely stopped for a node the launcher restarted")
+    resume.add_argument("--robot", required=True, help="robot name (the namespace holostep/<robot>)")
+    resume.add_argument("--connect", action="append", metavar="ENDPOINT", help="router endpoint")
+    resume.add_argument("--run-dir", help="the run's dir: its router, and under --secure the operator's login")
+    resume.add_argument("--reason", default="operator resume")
+    resume.set_defaults(func=cmd_resume)
     return p
 
 

@@ -77,7 +77,7 @@ class NodeRunner:
         self.waiting_for: int | None = None  # lockstep: the tick the loop waits on
         self._stamp = SeqStamper()
         self.telemetry_ticks = telemetry_ticks
-        self._telemetry: list[tuple[str, int, type[Message], bytes]] = []
+        self._telemetry: list[tuple[str, int, float, type[Message], bytes]] = []
         self._telemetry_lock = threading.Lock()  # steps and a fault's safe outputs may come from two threads
         self._unflushed_steps = 0
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -144,8 +144,10 @@ class NodeRunner:
             return
         raw = sample.attachment.to_bytes() if sample.attachment is not None else b""
         seq = SEQ.unpack(raw)[0] if len(raw) == SEQ.size else None
+        stamp = sample.timestamp
+        wall = stamp.get_time().timestamp() if stamp is not None else None
         with self._watch_lock:  # Zenoh may call back from several threads; observers need not be thread-safe
-            self.node.on_message(keys.relative(self.robot, key), msg, seq)
+            self.node.on_message(keys.relative(self.robot, key), msg, seq, wall)
 
     def _on_telemetry(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -157,8 +159,8 @@ class NodeRunner:
         for why in refused:
             self._reject(key, why)
         with self._watch_lock:
-            for rel, seq, msg in entries:
-                self.node.on_message(rel, msg, seq)
+            for rel, seq, wall, msg in entries:
+                self.node.on_message(rel, msg, seq, wall)
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         node_id = str(sample.key_expr).rsplit("/", 1)[-1]
@@ -216,7 +218,7 @@ class NodeRunner:
         with self._telemetry_lock:
             for rel, msg in routed(self._out_keys, outputs):
                 payload, seq = self._put(keys.absolute(self.robot, rel), msg)
-                self._telemetry.append((rel, seq, type(msg), payload))
+                self._telemetry.append((rel, seq, time.time(), type(msg), payload))
             self._unflushed_steps += 1
             if flush or self._unflushed_steps >= self.telemetry_ticks:
                 self._flush_telemetry()

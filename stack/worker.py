@@ -71,7 +71,7 @@ def main(argv: list[str]) -> int:
         security.write_declaration(run_dir, node)
         extra = security.client_config(run_dir, node.ctx.node_id)
     endpoints = _router_endpoints(run_dir, compose.timeouts.ready_s)
-    session = open_node(compose.router.session, endpoints, compose.router.multicast, extra)
+    session = open_node(compose.router.session, endpoints, compose.router.multicast, extra, compose.timeouts.lease_ms)
     runner = NodeRunner(
         node,
         session,

@@ -22,10 +22,10 @@ def estimate(c, scale=None):
     )
 
 
-def inputs(omega=0.0, v_ref=0.25, est=None, tick=5):
+def inputs(omega=0.0, v_ref=0.25, est=None, tick=5, torque_off=False):
     return {
         "state": WheelState(tick=tick, t=0.0, wheel=2, angle=0.0, omega=omega, load=0.0),
-        "ref": WheelReference(tick=tick - 1, wheel=2, v_ref=v_ref),
+        "ref": WheelReference(tick=tick - 1, wheel=2, v_ref=v_ref, torque_off=torque_off),
         "estimate": est,
     }
 
@@ -63,3 +63,10 @@ def test_stale_inputs_mean_zero_torque(tmp_path, missing):
 
 def test_fault_action_is_zero_torque(tmp_path):
     assert agent(tmp_path).on_fault(9, "timeout")["command"].torque == 0.0
+
+
+def test_a_supervisor_fault_means_zero_torque_not_braking(tmp_path):
+    a = agent(tmp_path)
+    assert a.step(5, inputs(omega=-20.0, v_ref=0.0))["command"].torque != 0.0, "a zero reference brakes"
+    out = a.step(6, inputs(omega=-20.0, v_ref=0.0, tick=6, torque_off=True))  # the supervisor's safe stop
+    assert out["command"].torque == 0.0 and out["command"].tau == 0.0

@@ -123,10 +123,14 @@ def test_a_telemetry_batch_carries_each_message_typed_and_refuses_bad_entries_al
     good = WheelState(tick=3, t=0.015, wheel=2, angle=0.5, omega=1.0, load=0.2)
     cmd = WheelCommand(tick=3, wheel=2, torque=0.1, v_ref=0.25, v=0.2, tau=0.2)
     payload, enc = encode_batch(
-        "sim", [("wheel/2/state", 7, WheelState, encode(good)[0]), ("wheel/2/command", 8, WheelCommand, encode(cmd)[0])]
+        "sim",
+        [
+            ("wheel/2/state", 7, 1.5e9, WheelState, encode(good)[0]),
+            ("wheel/2/command", 8, 1.5e9 + 0.25, WheelCommand, encode(cmd)[0]),
+        ],
     )
     entries, refused = decode_batch(payload, enc)
-    assert entries == [("wheel/2/state", 7, good), ("wheel/2/command", 8, cmd)] and refused == []
+    assert entries == [("wheel/2/state", 7, 1.5e9, good), ("wheel/2/command", 8, 1.5e9 + 0.25, cmd)] and refused == []
     bad = payload.replace(b'"omega":1.0', b'"omega":"fast"').replace(b"WheelCommand/2", b"WheelCommand/1")
     entries, refused = decode_batch(bad, enc)
     assert entries == [] and len(refused) == 2

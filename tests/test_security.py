@@ -68,7 +68,7 @@ def test_acl_gives_each_node_only_its_own_outputs(tmp_path):
         "telemetry/supervisor",
     }
     assert puts_of(acl, "recorder") == {"event/recorder"}
-    assert puts_of(acl, security.OPERATOR) == {"estop", "body/command"}  # side inputs no node puts
+    assert puts_of(acl, security.OPERATOR) == {"estop", "body/command", "resume"}  # side inputs no node puts
     state_owners = [s["id"] for s in acl["subjects"] if "wheel/*/state" in puts_of(acl, s["id"])]
     assert state_owners == ["sim"]
     every_subject_has_a_user = all(s.get("usernames") for s in acl["subjects"])

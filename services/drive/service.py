@@ -43,6 +43,8 @@ class DriveAgent(Node):
         ref: WheelReference | None = inputs["ref"]
         if state is None or (ref is None and tick > 0):
             return self._zero(tick, state)  # deadman: stale inputs in realtime
+        if ref is not None and ref.torque_off:
+            return self._zero(tick, state)  # safe stop: the torque off, as the supervisor's fault asks
         v = self.radius * state.omega
         v_ref = ref.v_ref if ref is not None else 0.0
         out = self.controller.step(v_ref, v, self._factor(inputs["estimate"]))

@@ -7,14 +7,17 @@ late, as every non-plant input does in lockstep.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from schemas.messages import BodyCommand, BodyState, EStop, SupervisorStatus, WheelReference
+from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReference
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import Input, Node, NodeContext, Output
 
+REFUSED_EVENTS_IN_FULL = 20  # then one in REFUSED_EVENT_EVERY, as the runner does for rejected payloads
+REFUSED_EVENT_EVERY = 100
 PROGRESS_EVERY_S = 1.0  # sim time between progress events: a person watching a run sees it move
 
 
@@ -28,6 +31,8 @@ class Settings(BaseModel):
     max_tilt: float = Field(0.6, gt=0, description="rad of pitch or roll beyond which the body is not upright")
     on_top_margin: float = Field(0.05, ge=0, description="m the rear wheels must be past the step face")
     rate_filter: float = Field(0.2, gt=0, le=1, description="low-pass factor on link and pitch rates")
+    max_command_speed: float = Field(2.0, gt=0, description="m/s; an operator's body command beyond it is refused")
+    max_command_yaw_rate: float = Field(4.0, gt=0, description="rad/s; the same for its yaw rate")
     kinematics: Literal["flat", "configuration", "rates"] = Field(
         "rates", description="flat: ignore the links; configuration: link angles; rates: angles and their rates"
     )
@@ -65,12 +70,20 @@ class Supervisor(Node):
         self.rates: list[float] | None = None
         self.pitch_rate = 0.0
         self.lost: list[str] = []
+        self.resumable = False  # a safe stop for lost nodes that the launcher restarts; an e-stop is final
+        self.resumed_at = 0.0  # sim time of the last resume: the start ramp runs again from there
+        self.last_resume: Resume | None = None
+        self.refused = 0  # well-formed inputs refused: body states not of this vehicle, commands past the limits
+        self.command: BodyCommand | None = None  # the operator's last accepted body command
+        self.last_command: BodyCommand | None = None
+        self.lock = threading.Lock()  # liveliness arrives on Zenoh's thread, steps on the runner's
         self.next_progress_t = PROGRESS_EVERY_S
         self.watches_liveliness = True
         self.inputs = [
             Input("body", BodyState, "body/state", trigger=True),
             Input("estop", EStop, "estop", waited=False),
             Input("command", BodyCommand, "body/command", waited=False),
+            Input("resume", Resume, "resume", waited=False),
         ]
         self.outputs = [
             Output("ref", WheelReference, "wheel/{wheel}/ref"),
@@ -78,14 +91,39 @@ class Supervisor(Node):
         ]
 
     def on_liveliness(self, node_id: str, alive: bool) -> None:
-        if not alive:
+        """A lost node is a safe stop at once, not at the next step: in lockstep a dead drive
+        stalls the plant, so there may be no next step to report it from."""
+        with self.lock:
+            if alive:
+                self.lost = [n for n in self.lost if n != node_id]
+                return
             self.lost.append(node_id)
+            if self.phase in ("fault", "done"):
+                return
+            service = self.ctx.compose.services.get(node_id.split(".")[0])
+            restarts = service is not None and service.restart.policy == "on-failure"
+            self.resumable = restarts and self.ctx.compose.mode == "realtime"
+            why = f"lost node {node_id}"
+            self.phase, self.fault = "fault", why
+            # critical ends the run; a node the launcher restarts leaves it safely stopped until a resume
+            level = "error" if self.resumable else "critical"
+            self.emit("fault.safe_stop", why, level=level, node=node_id, resumable=self.resumable)
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
+        with self.lock:
+            return self._step(tick, inputs)
+
+    def _step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
         body: BodyState = inputs["body"]
         if body is None:
             return self._outputs(tick, 0.0, [0.0] * len(self.vehicle.wheels), 0.0)
+        why = self._misfit(body)
+        if why is not None:
+            # well-formed but not of this vehicle (a peer with another vehicle file, a rogue): refuse it
+            self._refuse(f"body/state: {why}", tick)
+            return {}
         self._safety(tick, inputs["estop"])
+        self._resume(tick, body, inputs["resume"])
         self._update_rates(body)
         travelled = self._travelled(body)
         scale = self._mission(tick, body, travelled)
@@ -106,23 +144,56 @@ class Supervisor(Node):
         )
         return self._outputs(tick, body.t, refs, travelled)
 
+    def _misfit(self, body: BodyState) -> str | None:
+        links = len(self.vehicle.links)
+        if body.link_angles is not None and len(body.link_angles) != links:
+            return f"{len(body.link_angles)} link angles, the vehicle has {links} links"
+        if body.pose is not None and len(body.pose) != 7:
+            return f"pose has {len(body.pose)} numbers, not 7 (x, y, z, qx, qy, qz, qw)"
+        return None
+
     def _twist(self, command: BodyCommand | None) -> tuple[float, float, float]:
-        if command is not None:
-            return command.vx, command.vy, command.wz
+        """The operator's command if it is within the limits, else the last accepted one (refused, logged)."""
+        if command is not None and command is not self.last_command:
+            self.last_command = command
+            s = self.s
+            if math.hypot(command.vx, command.vy) <= s.max_command_speed and abs(command.wz) <= s.max_command_yaw_rate:
+                self.command = command
+            else:
+                self._refuse(f"body/command ({command.vx:g}, {command.vy:g}, {command.wz:g}) beyond the limits")
+        if self.command is not None:
+            return self.command.vx, self.command.vy, self.command.wz
         vx, vy, wz = self.twist
         return vx, vy, wz
+
+    def _refuse(self, why: str, tick: int | None = None) -> None:
+        self.refused += 1
+        if self.refused <= REFUSED_EVENTS_IN_FULL or self.refused % REFUSED_EVENT_EVERY == 0:
+            self.emit("input.refused", why, level="warning", tick=tick, count=self.refused)
 
     def _safety(self, tick: int, estop: EStop | None) -> None:
         if self.phase == "fault":
             return
-        why = None
         if estop is not None:
             why = f"e-stop from {estop.source}: {estop.reason}"
-        elif self.lost:
-            why = f"lost node {', '.join(self.lost)}"
-        if why is not None:
-            self.phase, self.fault = "fault", why
+            self.phase, self.fault, self.resumable = "fault", why, False
             self.emit("fault.safe_stop", why, level="critical", tick=tick)
+
+    def _resume(self, tick: int, body: BodyState, resume: Resume | None) -> None:
+        """The operator's resume leaves a recoverable safe stop once every lost node is back."""
+        if resume is None or resume is self.last_resume:
+            return
+        self.last_resume = resume
+        if self.phase != "fault" or not self.resumable or self.lost:
+            why = (
+                "not stopped"
+                if self.phase != "fault"
+                else (f"waiting for {', '.join(self.lost)}" if self.lost else f"not resumable ({self.fault})")
+            )
+            self.emit("resume.refused", f"from {resume.source}: {why}", level="warning", tick=tick)
+            return
+        self.emit("run.resumed", f"from {resume.source}: {resume.reason} (was: {self.fault})", tick=tick)
+        self.phase, self.fault, self.resumed_at = "driving", None, body.t
 
     def _update_rates(self, body: BodyState) -> None:
         """Finite differences of the configuration, low-passed: what the body's shape is doing."""
@@ -157,7 +228,7 @@ class Supervisor(Node):
             text = "climbed the step" if self.climbed else ("drive done" if ok else "did not climb in time")
             self.emit("run.finished", text, tick=tick, ok=ok, climbed=self.climbed, t=body.t, distance=travelled)
         ramp = self.s.ramp_s
-        up = min(1.0, body.t / ramp) if ramp > 0 else 1.0
+        up = min(1.0, (body.t - self.resumed_at) / ramp) if ramp > 0 else 1.0
         if self.phase == "driving":
             return up
         if self.phase == "stopping":
@@ -177,8 +248,14 @@ class Supervisor(Node):
     def _outputs(self, tick: int, t: float, refs: list[float], travelled: float) -> dict[str, Any]:
         if self.phase in ("fault", "done"):
             refs = [0.0] * len(refs)
+        elif not all(math.isfinite(v) for v in refs):
+            self._refuse(f"non-finite wheel references from the body state of tick {tick}: zero instead", tick)
+            refs = [0.0] * len(refs)
         return {
-            "ref": [WheelReference(tick=tick, wheel=i, v_ref=v) for i, v in enumerate(refs)],
+            "ref": [
+                WheelReference(tick=tick, wheel=i, v_ref=v, torque_off=self.phase == "fault")
+                for i, v in enumerate(refs)
+            ],
             "status": SupervisorStatus(tick=tick, t=t, phase=self.phase, distance=travelled, fault=self.fault),
         }
 

@@ -1,0 +1,239 @@
+"""Faults survived: every service kind of the default set killed (SIGKILL) or hung (SIGSTOP) mid-run.
+
+Real processes, a real router, a real recording read back. Each test measures, from the
+recording's wall-clock timeline, how long the stack took to report the fault and to bring
+every wheel's applied torque to zero, and adds a row to the report (printed at the end,
+written as JSON; `--fault-report PATH` also writes it where tests/reliability_doc.py
+turns it into docs/reliability.md's table).
+
+Realtime mode: the plant runs on the wall clock, so "within 100 ms" means what it says.
+The lockstep row is the timeout path: a hung drive stalls the plant, whose lockstep
+timeout is the fault.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from services.recorder.inspect import read
+from tests.conftest import ROOT, alive, holostep, pids, start_holostep, wait_for_line
+from tests.faultlab import Latency, Probe, Row, from_recording, measure, table, write_report
+
+pytestmark = pytest.mark.slow
+
+STEP = "compose/step125.yaml"
+ROBOT = "step125"
+N = 7
+LEASE_MS = 500  # the compose default, timeouts.lease_s
+KILL_BOUND_MS = 100.0
+# A hung process is silent, not gone: Zenoh declares it dead one lease after the last thing it
+# heard from it, which is the moment of the SIGSTOP. So the hang is seen one lease after the stop,
+# and the reaction to it has the same budget as the reaction to a kill.
+HANG_BOUND_MS = LEASE_MS + KILL_BOUND_MS
+RERUN = str(Path(ROOT, ".venv/bin/rerun")) if Path(ROOT, ".venv/bin/rerun").exists() else "rerun"
+REALTIME = ["--set", "mode=realtime", "--set", "supervisor.time_limit_s=120"]
+DRIVING_S = 2.0  # before the kill: the vehicle is moving, some torque is nonzero
+
+ROWS: list[dict] = []
+
+
+@pytest.fixture(scope="module", autouse=True)
+def report(request, tmp_path_factory):
+    """Print the table and write the JSON once every fault test of the module has run."""
+    yield
+    if not ROWS:
+        return
+    out = tmp_path_factory.mktemp("faults") / "fault_report.json"
+    write_report(ROWS, out)
+    extra = request.config.getoption("--fault-report")
+    if extra:
+        write_report(ROWS, Path(extra))
+    print(f"\n\nfault latencies ({out}):\n{table(ROWS)}\n")
+
+
+def verify(rrd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([RERUN, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+
+
+def start(run: Path, reap: list, *sets: str) -> tuple[subprocess.Popen, Probe]:
+    proc = start_holostep("up", STEP, *sets, "--run-dir", str(run))
+    reap.append(proc)
+    wait_for_line(proc, "run started", timeout=120)
+    endpoints = json.loads((run / "router.json").read_text())["endpoints"]
+    return proc, Probe(endpoints, ROBOT)
+
+
+def kill(pid: int, sig: signal.Signals) -> float:
+    wall = time.time()
+    os.kill(pid, sig)
+    return wall
+
+
+def reap_pid(pid: int) -> None:
+    """A test stops what it started, by PID: a hung process left behind is killed here."""
+    if alive(pid):
+        os.kill(pid, signal.SIGKILL)
+
+
+def assert_bounds(lat: Latency, sig: signal.Signals, plant_killed: bool) -> None:
+    bound = KILL_BOUND_MS if sig == signal.SIGKILL else HANG_BOUND_MS
+    assert lat.moving_before, "no torque before the kill: nothing to measure"
+    assert lat.detected_ms is not None, "the fault was never reported"
+    assert lat.detected_ms <= bound, f"fault reported {lat.detected_ms} ms after the kill (bound {bound})"
+    if plant_killed:
+        assert lat.zero_ms is None and lat.last_state_ms is not None and lat.last_state_ms <= bound
+    else:
+        assert lat.zero_ms is not None, f"torque never all zero after the kill ({lat.ticks_after} ticks after)"
+        assert lat.zero_ms <= bound, f"every wheel's torque zero {lat.zero_ms} ms after the kill (bound {bound})"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP], ids=["SIGKILL", "SIGSTOP"])
+@pytest.mark.parametrize("kind", ["recorder", "sim", "estimator", "supervisor"])
+def test_a_dead_or_hung_service_stops_every_wheel_and_fails_the_run(tmp_path, reap, kind, sig):
+    proc, probe = start(tmp_path, reap, *REALTIME)
+    pid = pids(tmp_path)[kind]
+    try:
+        time.sleep(DRIVING_S)
+        kill_wall = kill(pid, sig)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        probe.close()
+        reap_pid(pid)
+    assert proc.returncode == 1, out[-3000:]
+    assert kind in out and ("critical fault" in out or "exited" in out or "lost liveliness" in out), out[-2000:]
+    assert [n for n, p in pids(tmp_path).items() if alive(p)] == [], "the launcher left a process behind"
+
+    probed = measure(probe.snapshot(), kill_wall, N)
+    rrd = tmp_path / "recording.rrd"
+    checked = verify(rrd)
+    if kind == "recorder":
+        # the file ends where the recorder died, without its footer; what it holds must read back
+        source, lat = "probe", probed
+        held = read(rrd).scalar("/body/pitch")
+        assert held, "nothing of the run before the kill reads back"
+        valid = "valid" if checked.returncode == 0 else f"cut at the kill, no footer; {len(held)} ticks read back"
+    else:
+        assert checked.returncode == 0, checked.stdout + checked.stderr
+        source, lat = "recording", measure(from_recording(read(rrd), N), kill_wall, N)
+        faults = json.loads(holostep("inspect", str(rrd), "--json").stdout)["faults"]
+        assert any(kind in f for f in faults), f"the recording does not show the fault: {faults}"
+        valid = "valid"
+    ROWS.append(
+        Row(
+            fault=f"{kind} {sig.name}",
+            mode="realtime",
+            source=source,
+            latency=lat,
+            outcome=f"run stopped, exit 1; recording {valid}",
+            exit_code=proc.returncode,
+            probe=probed,
+        ).as_dict()
+    )
+    assert_bounds(lat, sig, plant_killed=kind == "sim")
+
+
+def loads_between(probe: Probe, start: float, end: float) -> list[float]:
+    rows = probe.snapshot().loads.values()
+    return [load for wheels in rows for wall, load in wheels.values() if start <= wall <= end]
+
+
+def test_a_restarted_drive_leaves_the_run_safely_stopped_until_the_operator_resumes(tmp_path, reap):
+    """One run, two faults: drive.3 killed, then drive.5 hung; each time the launcher restarts it
+    (the hung one killed first, by PID), torque stays zero, and `holostep resume` drives on."""
+    restart = ["--set", "drive.restart={policy: on-failure, max_restarts: 2}"]
+    proc, probe = start(tmp_path, reap, *REALTIME, *restart)
+    endpoint = json.loads((tmp_path / "router.json").read_text())["endpoints"][0]
+    first = pids(tmp_path)
+    walls: list[tuple[str, signal.Signals, float, float]] = []
+    try:
+        time.sleep(DRIVING_S)
+        for node_id, sig in (("drive.3", signal.SIGKILL), ("drive.5", signal.SIGSTOP)):
+            kill_wall = kill(pids(tmp_path)[node_id], sig)
+            wait_for_line(proc, f"{node_id} rejoined the run", timeout=60)
+            time.sleep(0.3)
+            stopped_until = time.time()
+            res = holostep("resume", "--robot", ROBOT, "--connect", endpoint, "--reason", f"{node_id} is back")
+            assert res.returncode == 0, res.stderr
+            resumed = probe.wait_for_event("run.resumed", after=kill_wall, timeout=10)
+            assert node_id in resumed[2]
+            time.sleep(1.0)
+            moving = loads_between(probe, resumed[0], time.time())
+            assert any(v != 0.0 for v in moving), "no torque after the resume"
+            walls.append((node_id, sig, kill_wall, stopped_until))
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        probe.close()
+        reap_pid(first["drive.5"])
+    assert proc.returncode == 130, out[-3000:]
+    assert not alive(first["drive.3"]) and not alive(first["drive.5"])
+    assert pids(tmp_path)["drive.3"] != first["drive.3"] and pids(tmp_path)["drive.5"] != first["drive.5"]
+    assert [n for n, p in pids(tmp_path).items() if alive(p)] == []
+    rrd = tmp_path / "recording.rrd"
+    checked = verify(rrd)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    timeline = from_recording(read(rrd), N)
+    shown = [text for _, _, text in timeline.events]
+    for node_id, sig, kill_wall, stopped_until in walls:
+        assert any("fault.safe_stop" in t and node_id in t for t in shown), shown[-20:]
+        assert any("node.restarted" in t and node_id in t for t in shown), shown[-20:]
+        lat = measure(timeline, kill_wall, N, until=stopped_until)
+        ROWS.append(
+            Row(
+                fault=f"drive {sig.name}, restart on-failure",
+                mode="realtime",
+                source="recording",
+                latency=lat,
+                outcome="restarted, stopped until `holostep resume`, then drove on",
+                exit_code=proc.returncode,
+                probe=measure(probe.snapshot(), kill_wall, N, until=stopped_until),
+            ).as_dict()
+        )
+        assert_bounds(lat, sig, plant_killed=False)
+
+
+def test_lockstep_a_hung_drive_is_a_timeout_fault_with_zero_torque_never_a_hang(tmp_path, reap):
+    """A lease longer than the lockstep timeout, so the plant's own timeout is what sees it."""
+    sets = ["--set", "timeouts.lease_s=5", "--set", "timeouts.lockstep_s=1"]
+    proc, probe = start(tmp_path, reap, *sets)
+    pid = pids(tmp_path)["drive.3"]
+    try:
+        time.sleep(DRIVING_S + 1.0)  # lockstep runs slower than the wall clock: let it get moving
+        kill_wall = kill(pid, signal.SIGSTOP)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        probe.close()
+        reap_pid(pid)
+    assert proc.returncode == 1, out[-3000:]
+    assert "fault.timeout" in out and "no commands within 1 s" in out, out[-3000:]
+    assert [n for n, p in pids(tmp_path).items() if alive(p)] == []
+    rrd = tmp_path / "recording.rrd"
+    checked = verify(rrd)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    timeline = from_recording(read(rrd), N)
+    assert any("sim: fault.timeout" in t and "no commands" in t for _, _, t in timeline.events)
+    assert any("sim: plant.zero_torque" in t for _, _, t in timeline.events)
+    lat = measure(timeline, kill_wall, N)
+    ROWS.append(
+        Row(
+            fault="drive SIGSTOP, lockstep_s 1, lease 5 s",
+            mode="lockstep",
+            source="recording",
+            latency=lat,
+            outcome="sim frozen from the stop; plant timeout latched zero torque; exit 1",
+            exit_code=proc.returncode,
+            probe=measure(probe.snapshot(), kill_wall, N),
+        ).as_dict()
+    )
+    assert lat.moving_before and lat.detected_ms is not None
+    # the timeout runs from when the plant began to wait for the tick, up to a period before the stop
+    # whichever waits on drive.3 first (the plant for its command, the estimator for its report)
+    assert "fault.timeout" in lat.detected_by and lat.detected_ms <= 1000.0 + KILL_BOUND_MS, lat
+    assert lat.zero_ms is None and lat.last_state_ms is not None and lat.last_state_ms <= KILL_BOUND_MS, lat
