@@ -88,11 +88,14 @@ def encode_batch(
 
 
 def decode_batch(
-    payload: bytes, encoding: zenoh.Encoding | str
+    payload: bytes, encoding: zenoh.Encoding | str, source: str
 ) -> tuple[list[tuple[str, int, float, Message]], list[str]]:
     """The batch's messages, each validated as its own type, with its put's wall time, and why
-    any entry was refused: one bad entry costs that entry, not its neighbours."""
+    any entry was refused: one bad entry costs that entry, not its neighbours. A batch must come
+    on its own source's key (`telemetry/<source>`, which --secure lets only that node put)."""
     batch = decode(payload, encoding, TelemetryBatch)
+    if batch.source != source:
+        raise SchemaError(f"TelemetryBatch: source {batch.source!r} on the key of {source!r}")
     good, bad = [], []
     for key, seq, wall, name, data in batch.entries:
         cls = _TAGS.get(name)

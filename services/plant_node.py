@@ -51,7 +51,7 @@ class PlantNode(Node):
                 partial=True,
             )
         ]
-        self.inputs.append(Input("estop", EStop, "estop", waited=False))
+        self.inputs.append(Input("estop", EStop, "estop", waited=False, operator=True))
         self.inputs.append(Input("status", SupervisorStatus, "supervisor/status", waited=False))
         self.estopped = False
         self.watches_liveliness = True

@@ -92,7 +92,6 @@ class Launcher:
         self.lock = threading.Lock()
         self.running = False
         self.log_threads: list[threading.Thread] = []
-        self.session: zenoh.Session | None = None
         self.rejoining: set[str] = set()  # restarted; they get run/start again once their token is up
         self.start_message: tuple[bytes, zenoh.Encoding] | None = None
         self.hung: set[str] = set()  # lost their token while running; killed so their restart policy applies

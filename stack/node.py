@@ -33,6 +33,7 @@ class Input:
     realtime: the node steps when a `trigger` input arrives; an input older than
     `max_age` seconds counts as missing (None); a fan-in is None until complete, unless it
     is `partial`, when it is the list of the fresh ones.
+    `operator=True`: a person's tool (`holostep estop`), not a node, puts it.
     """
 
     name: str
@@ -44,6 +45,7 @@ class Input:
     waited: bool = True
     max_age: float | None = None
     partial: bool = False
+    operator: bool = False  # put by a person's tool (e-stop, resume), never by a node: --secure's operator user
 
 
 @dataclass(frozen=True)

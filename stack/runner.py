@@ -78,7 +78,6 @@ class NodeRunner:
         self._stamp = SeqStamper()
         self.telemetry_ticks = telemetry_ticks
         self._telemetry: list[tuple[str, int, float, type[Message], bytes]] = []
-        self._telemetry_lock = threading.Lock()  # steps and a fault's safe outputs may come from two threads
         self._unflushed_steps = 0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._events: queue.Queue[Event | None] = queue.Queue()
@@ -89,6 +88,7 @@ class NodeRunner:
         clocked = mode == "realtime" and not any(inp.trigger for inp in node.inputs)
         # the plant in realtime: how long until every reply to its tick is back
         self.loop = LoopLatency(fan_in[0].count, self.period) if clocked and fan_in else None
+        self.loop_input = fan_in[0].name if fan_in else None
         node.emit = self.emit
 
     # ---- wiring -------------------------------------------------------------------------
@@ -124,7 +124,7 @@ class NodeRunner:
                 return
             with self.cond:
                 self.stats.received[key] = self.stats.received.get(key, 0) + 1
-                if self.loop is not None and inp.count > 1:
+                if self.loop is not None and inp.name == self.loop_input:
                     self.loop.arrived(msg.tick, time.perf_counter())
                 if self.gate.offer(inp.name, key, msg):
                     self.triggered += 1
@@ -152,7 +152,7 @@ class NodeRunner:
     def _on_telemetry(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
-            entries, refused = decode_batch(sample.payload.to_bytes(), sample.encoding)
+            entries, refused = decode_batch(sample.payload.to_bytes(), sample.encoding, key.rsplit("/", 1)[-1])
         except SchemaError as exc:
             self._reject(key, str(exc))
             return
@@ -215,13 +215,14 @@ class NodeRunner:
         return payload, seq
 
     def publish(self, outputs: Outputs, flush: bool = False) -> None:
-        with self._telemetry_lock:
-            for rel, msg in routed(self._out_keys, outputs):
-                payload, seq = self._put(keys.absolute(self.robot, rel), msg)
-                self._telemetry.append((rel, seq, time.time(), type(msg), payload))
-            self._unflushed_steps += 1
-            if flush or self._unflushed_steps >= self.telemetry_ticks:
-                self._flush_telemetry()
+        """Only the loop thread publishes (steps and a fault's safe outputs alike), so the
+        telemetry buffer needs no lock; events go out on their own thread, unbatched."""
+        for rel, msg in routed(self._out_keys, outputs):
+            payload, seq = self._put(keys.absolute(self.robot, rel), msg)
+            self._telemetry.append((rel, seq, time.time(), type(msg), payload))
+        self._unflushed_steps += 1
+        if flush or self._unflushed_steps >= self.telemetry_ticks:
+            self._flush_telemetry()
 
     def _flush_telemetry(self) -> None:
         self._unflushed_steps = 0
@@ -335,13 +336,15 @@ class NodeRunner:
         signal.signal(signal.SIGTERM, self.request_stop)
 
     def close(self) -> None:
-        self.node.close()
-        with self._telemetry_lock:
-            self._flush_telemetry()
-        self.emit("node.stopped", "", steps=self.stats.steps, rejected=self.stats.rejected, faults=self.stats.faults)
-        self._events.put(None)
-        self._event_thread.join(timeout=2.0)
-        for entity in reversed(self._entities):
-            entity.undeclare()
-        for pub in self._publishers.values():
-            pub.undeclare()
+        self._flush_telemetry()  # first: a node.close() that fails (a bus gone) must not lose it
+        try:
+            self.node.close()
+        finally:
+            stats = self.stats
+            self.emit("node.stopped", "", steps=stats.steps, rejected=stats.rejected, faults=stats.faults)
+            self._events.put(None)
+            self._event_thread.join(timeout=2.0)
+            for entity in reversed(self._entities):
+                entity.undeclare()
+            for pub in self._publishers.values():
+                pub.undeclare()

@@ -4,9 +4,10 @@ Each node authenticates to the router with its own Zenoh user (usrpwd: its node 
 password made for this run), and the router's access control, generated here, lets it
 do exactly what its Node declares and nothing more: put its outputs, its telemetry batch
 and its events, subscribe to its inputs and to `run/start`, declare its liveliness token;
-the recorder subscribes to what it `watch`es and to every node's telemetry, the supervisor
-(`watches_liveliness`) sees every token. Anything else is denied, and a session without a valid user and password
-cannot open at all.
+the recorder subscribes to what it `watch`es and to every node's telemetry; a node that
+`watches_liveliness` (the supervisor, the plant) sees every token; the operator user may put
+the inputs the nodes mark `operator` (e-stop, body command, resume). Anything else is
+denied, and a session without a valid user and password cannot open at all.
 
 The rules come from the nodes' own declarations, not a table of keys, so a service that
 changes its keys stays runnable. Each worker writes what its built node declares
@@ -69,6 +70,7 @@ def declaration(node: Any) -> dict[str, Any]:
         "subscribe": sorted(subscribe),
         "put": sorted(put),
         "liveliness": bool(node.watches_liveliness),
+        "operator": sorted({pattern(i.key, index) for i in node.inputs if i.operator}),
     }
 
 
@@ -120,7 +122,7 @@ def node_rules(robot: str, decl: dict[str, Any], interest: list[str]) -> list[di
 
     `interest`: the subscriptions (relative patterns) the node is told of. A Zenoh publisher
     sends only once it knows of a matching subscriber, and the router filters that news by
-    the subscriber's own pattern (`wheel/*/command`, the recorder's `**`), not by the key put."""
+    the subscriber's own pattern (`wheel/*/command`, the recorder's `telemetry/*`), not by the key put."""
     node = decl["node"]
 
     def absolute(rel: list[str]) -> list[str]:
@@ -196,13 +198,12 @@ def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: lis
 
 
 def operator_keys(decls: dict[str, dict[str, Any]]) -> list[str]:
-    """Side inputs that no node of the set puts (the e-stop, an operator's body command): the
-    operator's keys. A subscription of the whole namespace, or of the runtime's own keys
-    (events, run/start, telemetry), is not one."""
-    runtime = (f"{keys.EVENTS}/", f"{keys.TELEMETRY}/", keys.RUN_START)
+    """The inputs the nodes mark `operator` (the e-stop, a body command, resume): the operator's
+    keys. Declared, not inferred from what no node puts: on one host of several, the other
+    hosts' outputs (the plant's commands) are put by no local node, and must stay no one's."""
     puts = [k for d in decls.values() for k in d["put"]]
-    subs = {k for d in decls.values() for k in d["subscribe"] if "**" not in k and not k.startswith(runtime)}
-    return sorted(k for k in subs if not any(_intersects(k, p) for p in puts))
+    ops = {k for d in decls.values() for k in d.get("operator", [])}
+    return sorted(k for k in ops if not any(_intersects(k, p) for p in puts))
 
 
 # ---- credentials ------------------------------------------------------------------------

@@ -69,7 +69,7 @@ def sample_of(cls: type[Message], rng: random.Random, wheel: int = 0) -> Message
 
 def keys_of_default_set() -> dict[str, type[Message]]:
     """Relative key -> its message type, for every key some node of compose/step125.yaml subscribes to
-    (the recorder subscribes to all of them, the launcher to events)."""
+    (the recorder to the watched and telemetry ones, the launcher to events)."""
     out: dict[str, type[Message]] = {}
     for i in range(N):
         out[f"wheel/{i}/command"] = WheelCommand

@@ -129,11 +129,13 @@ def test_a_telemetry_batch_carries_each_message_typed_and_refuses_bad_entries_al
             ("wheel/2/command", 8, 1.5e9 + 0.25, WheelCommand, encode(cmd)[0]),
         ],
     )
-    entries, refused = decode_batch(payload, enc)
+    entries, refused = decode_batch(payload, enc, "sim")
     assert entries == [("wheel/2/state", 7, 1.5e9, good), ("wheel/2/command", 8, 1.5e9 + 0.25, cmd)] and refused == []
     bad = payload.replace(b'"omega":1.0', b'"omega":"fast"').replace(b"WheelCommand/2", b"WheelCommand/1")
-    entries, refused = decode_batch(bad, enc)
+    entries, refused = decode_batch(bad, enc, "sim")
     assert entries == [] and len(refused) == 2
     assert "omega" in refused[0] and "unknown entry type" in refused[1]
     with pytest.raises(SchemaError):
-        decode_batch(payload[:-5], enc)
+        decode_batch(payload[:-5], enc, "sim")
+    with pytest.raises(SchemaError, match="source"):
+        decode_batch(payload, enc, "drive.3")  # another node's batch on drive.3's key

@@ -26,7 +26,6 @@ from tests.conftest import holostep, start_holostep, wait_for_line
 FLAT = "compose/flat.yaml"
 SHORT = ["--set", "supervisor.duration_s=0.5"]
 TORQUE_LIMIT = 3.5  # compose/vehicles/default.yaml motor torque_limit, N m
-STALL_TICKS = 3  # docs/runtime.md, Determinism: a distributed run's nodes step a tick or two past the finish
 ROUNDS_PER_S = 1000  # each round: a command per attacked wheel per session, 5x the control rate (200 Hz)
 
 
@@ -171,15 +170,16 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
     assert rogue.sent > 5_000, rogue.sent
     assert secured["trajectory_hash"] == reference["trajectory_hash"]
     plant = json.loads((tmp_path / "secure" / "stats" / "sim.json").read_text())
-    for i in range(7):  # one command per tick, and the tick or two a distributed run's nodes take to stall
-        got = plant["received"][f"wheel/{i}/command"]
-        assert got <= reference["messages"][f"wheel/{i}/command"] + STALL_TICKS, (i, plant["received"])
+    for i in range(7):  # exactly what drive i put: nothing forged got in
+        sent = json.loads((tmp_path / "secure" / "stats" / f"drive.{i}.json").read_text())["steps"]
+        assert plant["received"][f"wheel/{i}/command"] <= sent, (i, sent, plant["received"])
 
     rc, open_run, rogue, out = run_with_rogue(tmp_path / "open", reap, secure=False)
     assert "plain" in rogue.opened  # no auth: anyone connects
     assert rogue.sent > 5_000, rogue.sent
     got = json.loads((tmp_path / "open" / "stats" / "sim.json").read_text())["received"]
-    forged = sum(got.get(f"wheel/{i}/command", 0) - reference["messages"][f"wheel/{i}/command"] for i in range(7))
+    steps = [json.loads((tmp_path / "open" / "stats" / f"drive.{i}.json").read_text())["steps"] for i in range(7)]
+    forged = sum(got.get(f"wheel/{i}/command", 0) - steps[i] for i in range(7))
     assert forged > 1000, got  # the plant took the rogue's commands beside the drives' own
     assert rc != 0 or open_run["trajectory_hash"] != reference["trajectory_hash"]
     print(

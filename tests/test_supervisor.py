@@ -140,5 +140,6 @@ def test_a_body_command_past_the_limits_is_refused_and_the_last_good_one_kept(tm
 def test_a_body_state_of_another_vehicle_is_refused(tmp_path):
     node, events = supervisor(tmp_path)
     wrong = BodyState(tick=3, t=0.015, link_angles=[0.0] * 5, pitch=0.0, roll=0.0)
-    assert node.step(3, {"body": wrong, "estop": None, "resume": None, "command": None}) == {}
+    out = node.step(3, {"body": wrong, "estop": None, "resume": None, "command": None})
+    assert all(r.v_ref == 0.0 for r in out["ref"]) and out["status"].tick == 3  # zeros: lockstep goes on
     assert [k for k, _, _ in events] == ["input.refused"]

@@ -81,9 +81,9 @@ class Supervisor(Node):
         self.watches_liveliness = True
         self.inputs = [
             Input("body", BodyState, "body/state", trigger=True),
-            Input("estop", EStop, "estop", waited=False),
-            Input("command", BodyCommand, "body/command", waited=False),
-            Input("resume", Resume, "resume", waited=False),
+            Input("estop", EStop, "estop", waited=False, operator=True),
+            Input("command", BodyCommand, "body/command", waited=False, operator=True),
+            Input("resume", Resume, "resume", waited=False, operator=True),
         ]
         self.outputs = [
             Output("ref", WheelReference, "wheel/{wheel}/ref"),
@@ -121,7 +121,7 @@ class Supervisor(Node):
         if why is not None:
             # well-formed but not of this vehicle (a peer with another vehicle file, a rogue): refuse it
             self._refuse(f"body/state: {why}", tick)
-            return {}
+            return self._outputs(tick, 0.0, [0.0] * len(self.vehicle.wheels), 0.0)  # lockstep must not stall
         self._safety(tick, inputs["estop"])
         self._resume(tick, body, inputs["resume"])
         self._update_rates(body)
