@@ -15,6 +15,7 @@ hold ends when the supervisor, having reported the fault, drives again (a resume
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any
 
 from schemas.messages import BodyState, EStop, SupervisorStatus, WheelCommand, WheelState
@@ -61,6 +62,7 @@ class PlantNode(Node):
             Output("state", WheelState, "wheel/{wheel}/state"),
             Output("body", BodyState, "body/state"),
         ]
+        self._hold = threading.Lock()  # on_liveliness comes on a Zenoh thread, steps on the loop's
         plant.configure()
         plant.activate()
 
@@ -72,9 +74,11 @@ class PlantNode(Node):
             stop = getattr(self.plant, "estop", None)
             if stop is not None:
                 stop(estop.reason)
-        self._release(tick, inputs.get("status"))
+        with self._hold:
+            self._release(tick, inputs.get("status"))
+            held = self.held is not None
         if tick > 0:
-            stopped = self.estopped or self.faulted or self.held is not None
+            stopped = self.estopped or self.faulted or held
             self.plant.write([0.0] * self.n if stopped else self._torques(tick, inputs["commands"]))
         sample = self.plant.read()
         for fault in sample.faults:
@@ -128,9 +132,10 @@ class PlantNode(Node):
         return safe
 
     def on_liveliness(self, node_id: str, alive: bool) -> None:
-        if alive or self.held is not None:
-            return
-        self.held, self.seen_fault = f"lost node {node_id}", False
+        with self._hold:
+            if alive or self.held is not None:
+                return
+            self.held, self.seen_fault = f"lost node {node_id}", False
         self.emit("plant.zero_torque", f"{self.held}: zero torque until the supervisor resumes", level="warning")
 
     def _release(self, tick: int, status: SupervisorStatus | None) -> None:

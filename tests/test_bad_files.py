@@ -45,6 +45,11 @@ COMPOSE_CASES = [
     ("bad-scene-kind", lambda: _set(STEP, "scene.kind", "stairs"), "scene.kind"),
     ("step-too-high", lambda: _set(STEP, "scene.step_height", 2.0), "scene.step_height"),
     ("bad-restart", lambda: _set(STEP, "services.sim.restart", {"policy": "always"}), "restart.policy"),
+    (
+        "restartable-supervisor",
+        lambda: _set(STEP, "services.supervisor.restart", {"policy": "on-failure"}),
+        "supervisor.restart",
+    ),
     ("missing-vehicle", lambda: _set(STEP, "vehicle", "vehicles/nope.yaml"), "nope.yaml"),
 ]
 VEHICLE_CASES = [

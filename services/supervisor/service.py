@@ -262,3 +262,14 @@ class Supervisor(Node):
 
 def build(ctx: NodeContext) -> Node:
     return Supervisor(ctx)
+
+
+def check(compose) -> None:
+    """A restarted supervisor would start driving with no memory of the fault it restarted
+    from (and the plant would hold for a fault it never hears), so it is not restartable."""
+    for name, svc in compose.services.items():
+        if svc.module == __name__ and svc.restart.policy != "no":
+            raise ValueError(
+                f"services.{name}.restart: the supervisor cannot be restarted mid-run (it would drive "
+                "without its safe stop); set policy: no"
+            )
