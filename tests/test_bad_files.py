@@ -92,5 +92,5 @@ def test_broken_vehicle_file(capsys, tmp_path, name, make, needle):
     assert not (tmp_path / "run").exists()
 
 
-def test_twenty_cases():
-    assert len(COMPOSE_CASES) + len(VEHICLE_CASES) == 20
+def test_at_least_twenty_cases():
+    assert len(COMPOSE_CASES) + len(VEHICLE_CASES) >= 20  # the issue asks for 20
