@@ -153,10 +153,7 @@ def _send(args: argparse.Namespace, key: str, msg: object, what: str) -> int:
             print(f"holostep: {what} --run-dir {run}: no router.json ({exc})", file=sys.stderr)
             return EXIT_USAGE
         if (run / security.SECURE_DIR / security.USERS).is_file():
-            login = {
-                "transport/auth/usrpwd/user": security.OPERATOR,
-                "transport/auth/usrpwd/password": security.password(run, security.OPERATOR),
-            }
+            login = security.client_config(run, security.OPERATOR)
     if not endpoints:
         print(f"holostep: {what}: give --connect ENDPOINT or --run-dir DIR", file=sys.stderr)
         return EXIT_USAGE

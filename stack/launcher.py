@@ -267,17 +267,20 @@ class Launcher:
             control_hz=self.compose.rates.control_hz,
             nodes=nodes,
         )
-        payload, encoding = encode(info)
-        self.start_message = (payload, encoding)
-        # blocking, not dropped: a run/start lost under load left a whole set idle (seen once, on a
-        # machine at load 12; that it was a drop is the likeliest cause, not a proven one)
+        self.start_message = encode(info)
+        self._put_start()
+        self.echo(f"holostep: all {len(nodes)} nodes ready; run started ({self.compose.mode})")
+
+    def _put_start(self) -> None:
+        """Blocking, not dropped: a run/start lost under load left a whole set idle (seen once, on a
+        machine at load 12; that it was a drop is the likeliest cause, not a proven one)."""
+        payload, encoding = self.start_message
         self.session.put(
             keys.absolute(self.robot, keys.RUN_START),
             payload,
             encoding=encoding,
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
-        self.echo(f"holostep: all {len(nodes)} nodes ready; run started ({self.compose.mode})")
 
     # ---- watch --------------------------------------------------------------------------
     def _on_token(self, sample: zenoh.Sample) -> None:
@@ -330,13 +333,7 @@ class Launcher:
             ready = self.rejoining & self.alive
             self.rejoining -= ready
         if ready and self.session is not None and self.start_message is not None:
-            payload, encoding = self.start_message
-            self.session.put(
-                keys.absolute(self.robot, keys.RUN_START),
-                payload,
-                encoding=encoding,
-                congestion_control=zenoh.CongestionControl.BLOCK,
-            )
+            self._put_start()
             self.echo(f"holostep: {', '.join(sorted(ready))} rejoined the run")
 
     def _monitor(self) -> None:

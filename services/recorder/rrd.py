@@ -58,23 +58,32 @@ def blueprint(n_wheels: int) -> rrb.Blueprint:
 
 
 class Series:
-    """Rows of one scalar entity waiting for the next send_columns."""
-
-    def __init__(self) -> None:
-        self.ticks: list[int] = []
-        self.times: list[float] = []
-        self.values: list[float] = []
-        self.walls: list[float] = []
-
-
-class Poses:
-    """Poses of one link waiting for the next send_columns: x, y, z, qx, qy, qz, qw per row."""
+    """Rows of one entity waiting for the next send_columns: a scalar, or a link pose
+    (x, y, z, qx, qy, qz, qw), per row."""
 
     def __init__(self) -> None:
         self.ticks: list[int] = []
         self.times: list[float] = []
         self.walls: list[float] = []
-        self.rows: list[list[float]] = []
+        self.values: list = []
+
+    def add(self, tick: int, t: float, wall: float, value: float | list[float]) -> None:
+        self.ticks.append(tick)
+        self.times.append(t)
+        self.walls.append(wall)
+        self.values.append(value)
+
+    def take(self) -> tuple[list[rr.TimeColumn], np.ndarray]:
+        """The rows' time columns and values, emptied for the next batch."""
+        indexes = [
+            rr.TimeColumn("tick", sequence=np.asarray(self.ticks, dtype=np.int64)),
+            rr.TimeColumn("sim_time", duration=np.asarray(self.times, dtype=np.float64)),
+            rr.TimeColumn("wall_time", timestamp=np.asarray(self.walls, dtype=np.float64)),
+        ]
+        values = np.asarray(self.values, dtype=np.float64)
+        for column in (self.ticks, self.times, self.walls, self.values):
+            column.clear()
+        return indexes, values
 
 
 class RrdWriter:
@@ -83,7 +92,7 @@ class RrdWriter:
         self.rec = rr.RecordingStream("holostep", recording_id=run)
         self.rec.save(path, default_blueprint=blueprint(len(vehicle.wheels)))
         self.series: dict[str, Series] = {}
-        self.poses_of: dict[str, Poses] = {}
+        self.poses_of: dict[str, Series] = {}
         self.rows = 0
         self.flushed_at = time.monotonic()
         self.wall: float | None = None  # the current message's send time; None: now
@@ -135,10 +144,7 @@ class RrdWriter:
         s = self.series.get(entity)
         if s is None:
             s = self.series[entity] = Series()
-        s.ticks.append(tick)
-        s.times.append(t)
-        s.values.append(value)
-        s.walls.append(self.wall if self.wall is not None else time.time())
+        s.add(tick, t, self.wall if self.wall is not None else time.time(), value)
         self.rows += 1
         if self.rows >= FLUSH_ROWS * 40 or time.monotonic() - self.flushed_at >= FLUSH_EVERY_S:
             self.flush()
@@ -149,11 +155,8 @@ class RrdWriter:
             entity = f"world/vehicle/{j}_{name}"
             buf = self.poses_of.get(entity)
             if buf is None:
-                buf = self.poses_of[entity] = Poses()
-            buf.ticks.append(tick)
-            buf.times.append(t)
-            buf.walls.append(wall)
-            buf.rows.append(p)
+                buf = self.poses_of[entity] = Series()
+            buf.add(tick, t, wall, p)
             self.rows += 1
         if t + 1e-9 >= self.next_track_t:
             self._time(tick, t)
@@ -176,40 +179,16 @@ class RrdWriter:
 
     def flush(self) -> None:
         for entity, s in self.series.items():
-            if not s.ticks:
-                continue
-            self.rec.send_columns(
-                entity,
-                indexes=self._indexes(s.ticks, s.times, s.walls),
-                columns=rr.Scalars.columns(scalars=np.asarray(s.values, dtype=np.float64)),
-            )
-            s.ticks.clear()
-            s.times.clear()
-            s.values.clear()
-            s.walls.clear()
-        for entity, buf in self.poses_of.items():
-            if not buf.ticks:
-                continue
-            rows = np.asarray(buf.rows, dtype=np.float64)
-            self.rec.send_columns(
-                entity,
-                indexes=self._indexes(buf.ticks, buf.times, buf.walls),
-                columns=rr.Transform3D.columns(translation=rows[:, :3], quaternion=rows[:, 3:7]),
-            )
-            buf.ticks.clear()
-            buf.times.clear()
-            buf.walls.clear()
-            buf.rows.clear()
+            if s.ticks:
+                indexes, values = s.take()
+                self.rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=values))
+        for entity, s in self.poses_of.items():
+            if s.ticks:
+                indexes, rows = s.take()
+                columns = rr.Transform3D.columns(translation=rows[:, :3], quaternion=rows[:, 3:7])
+                self.rec.send_columns(entity, indexes=indexes, columns=columns)
         self.rows = 0
         self.flushed_at = time.monotonic()
-
-    @staticmethod
-    def _indexes(ticks: list[int], times: list[float], walls: list[float]) -> list[rr.TimeColumn]:
-        return [
-            rr.TimeColumn("tick", sequence=np.asarray(ticks, dtype=np.int64)),
-            rr.TimeColumn("sim_time", duration=np.asarray(times, dtype=np.float64)),
-            rr.TimeColumn("wall_time", timestamp=np.asarray(walls, dtype=np.float64)),
-        ]
 
     def close(self) -> None:
         self.flush()
