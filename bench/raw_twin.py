@@ -4,9 +4,9 @@ holostep code at all (no schemas, no runtime).
 `python bench/raw_twin.py ROLE INDEX ENDPOINT TICKS SESSION BATCH`.
 
 The bench starts the plant last, once every other role's liveliness token is visible.
-Roles: plant (publishes 7 states and a body state per tick, waits for the 7 commands), drive (state
-of tick k, reference and estimate of k-1 -> command), estimator (7 commands -> estimate),
-supervisor (body state -> 7 references and a status), recorder (takes every role's telemetry
+Roles: plant (publishes the wheel states and a body state per tick, waits for the 7 commands), drive
+(wheel states of tick k, references and estimate of k-1 -> command), estimator (7 commands -> estimate),
+supervisor (body state -> the references and a status), recorder (takes every role's telemetry
 batch). Like holostep's nodes, every role sends what it published to the recorder in one batch
 every BATCH ticks; SESSION is the Zenoh mode of the roles (client or peer).
 """
@@ -23,7 +23,7 @@ import zenoh
 N = 7
 NS = "rawtwin"
 # Payload sizes of the default run's JSON messages (measured from schemas/, rounded).
-SIZES = {"state": 110, "body": 1400, "command": 90, "ref": 50, "estimate": 330, "status": 90}
+SIZES = {"state": 460, "body": 1400, "command": 90, "ref": 180, "estimate": 330, "status": 90}
 
 
 def payload(kind: str, tick: int) -> bytes:
@@ -107,20 +107,19 @@ def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int
     if role == "plant":
         for i in range(N):
             sub(f"wheel/{i}/command", f"cmd{i}")
-        states = [publisher(s, f"wheel/{i}/state") for i in range(N)]
+        states = publisher(s, "wheels/state")
         body = publisher(s, "body/state")
         t0 = time.perf_counter()
         for k in range(ticks):
             gate.wait([(f"cmd{i}", k - 1) for i in range(N)])
-            for p in states:
-                tel.put(p, payload("state", k))
+            tel.put(states, payload("state", k))
             tel.put(body, payload("body", k))
             tel.tick()
         gate.wait([(f"cmd{i}", ticks - 1) for i in range(N)])
         print(json.dumps({"ticks": ticks, "seconds": time.perf_counter() - t0}), flush=True)
     elif role == "drive":
-        sub(f"wheel/{index}/state", "state")
-        sub(f"wheel/{index}/ref", "ref")
+        sub("wheels/state", "state")
+        sub("wheels/ref", "ref")
         sub("slip/estimate", "est")
         cmd = publisher(s, f"wheel/{index}/command")
         token = s.liveliness().declare_token(f"{NS}/node/drive.{index}")
@@ -141,13 +140,12 @@ def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int
         token.undeclare()
     elif role == "supervisor":
         sub("body/state", "body")
-        refs = [publisher(s, f"wheel/{i}/ref") for i in range(N)]
+        refs = publisher(s, "wheels/ref")
         status = publisher(s, "supervisor/status")
         token = s.liveliness().declare_token(f"{NS}/node/supervisor")
         for k in range(ticks):
             gate.wait([("body", k)])
-            for p in refs:
-                tel.put(p, payload("ref", k))
+            tel.put(refs, payload("ref", k))
             tel.put(status, payload("status", k))
             tel.tick()
         token.undeclare()

@@ -1,7 +1,7 @@
 """How many messages per second the recorder writes to its .rrd with no gap.
 
 A real recorder process (stack.worker) behind a real embedded router; this script
-publishes a default run's traffic per tick (7 wheel states, 7 references, 7 commands,
+publishes a default run's traffic per tick (the wheel states, the references, 7 commands,
 an estimate, a body state with link poses, a status) as fast as it goes, in the
 telemetry batches the nodes send (one per node per `rates.telemetry_ticks` ticks),
 with blocking congestion control, so a recorder that falls behind slows the publisher
@@ -31,8 +31,8 @@ from schemas.messages import (
     SlipEstimate,
     SupervisorStatus,
     WheelCommand,
-    WheelReference,
-    WheelState,
+    WheelReferences,
+    WheelStates,
 )
 from stack import keys
 from stack.compose import load
@@ -44,10 +44,11 @@ N = 7
 
 
 def tick_messages(k: int, t: float) -> list[tuple[str, object]]:
-    out: list[tuple[str, object]] = []
+    out: list[tuple[str, object]] = [
+        ("wheels/state", WheelStates(tick=k, t=t, angle=[0.1 * k] * N, omega=[1.0] * N, load=[0.5] * N)),
+        ("wheels/ref", WheelReferences(tick=k, v_ref=[0.25] * N)),
+    ]
     for i in range(N):
-        out.append((f"wheel/{i}/state", WheelState(tick=k, t=t, wheel=i, angle=0.1 * k, omega=1.0, load=0.5)))
-        out.append((f"wheel/{i}/ref", WheelReference(tick=k, wheel=i, v_ref=0.25)))
         out.append((f"wheel/{i}/command", WheelCommand(tick=k, wheel=i, torque=0.5, v_ref=0.25, v=0.24, tau=0.5)))
     out.append(
         (
@@ -175,7 +176,7 @@ def one_rep(ticks: int, workdir: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ticks", type=int, default=2000, help="ticks of traffic per repetition (24 messages each)")
+    ap.add_argument("--ticks", type=int, default=2000, help="ticks of traffic per repetition (11 messages each)")
     ap.add_argument("--reps", type=int, default=3)
     args = ap.parse_args()
     reps = []

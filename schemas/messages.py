@@ -4,32 +4,43 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas.base import Message, Ticked
 
 Vec = list[float]
 
 
-class WheelState(Ticked):
-    TYPE = "WheelState"
+class WheelStates(Ticked):
+    """Every wheel's sample of a tick in one message. The plant puts once per tick, not once per
+    wheel: in a lockstep run CPU per put and per delivery is what sets the rate."""
+
+    TYPE = "WheelStates"
     VERSION = 1
     t: float = Field(ge=0, description="plant time, s")
-    wheel: int = Field(ge=0, description="wheel index")
-    angle: float = Field(description="wheel joint angle, rad")
-    omega: float = Field(description="measured rotation speed, rad/s; positive drives along the drive direction")
-    load: float = Field(description="torque actually applied after the motor's limits, N m")
+    angle: Vec = Field(description="per wheel, in vehicle-file order: wheel joint angle, rad")
+    omega: Vec = Field(
+        description="per wheel: measured rotation speed, rad/s; positive drives along the drive direction"
+    )
+    load: Vec = Field(description="per wheel: torque actually applied after the motor's limits, N m")
+
+    @model_validator(mode="after")
+    def _one_per_wheel(self) -> WheelStates:
+        if not len(self.angle) == len(self.omega) == len(self.load):
+            raise ValueError("angle, omega and load need one entry per wheel each")
+        return self
 
 
-class WheelReference(Ticked):
-    TYPE = "WheelReference"
-    VERSION = 2
-    wheel: int = Field(ge=0, description="wheel index")
-    v_ref: float = Field(description="rim speed reference, m/s")
+class WheelReferences(Ticked):
+    """Every wheel's reference of a tick in one message, for the same reason as WheelStates."""
+
+    TYPE = "WheelReferences"
+    VERSION = 1
+    v_ref: Vec = Field(description="per wheel, in vehicle-file order: rim speed reference, m/s")
     torque_off: bool = Field(
         False,
         description="the supervisor's safe stop: torque off, not braking to v_ref (it rides on the "
-        "reference so that a drive needs no extra delivery per tick to hear it)",
+        "references so that a drive needs no extra delivery per tick to hear it)",
     )
 
 
@@ -143,8 +154,8 @@ class TelemetryBatch(Message):
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
-    WheelState,
-    WheelReference,
+    WheelStates,
+    WheelReferences,
     WheelCommand,
     SlipEstimate,
     BodyState,

@@ -18,7 +18,7 @@ import math
 import threading
 from typing import Any
 
-from schemas.messages import BodyState, EStop, SupervisorStatus, WheelCommand, WheelState
+from schemas.messages import BodyState, EStop, SupervisorStatus, WheelCommand, WheelStates
 from services.plant import Plant
 from stack.node import Input, Node, NodeContext, Output
 
@@ -59,7 +59,7 @@ class PlantNode(Node):
         self.held: str | None = None  # why torque is held at zero after a lost node
         self.seen_fault = False  # the supervisor has reported it since: its next drive is a resume
         self.outputs = [
-            Output("state", WheelState, "wheel/{wheel}/state"),
+            Output("state", WheelStates, "wheels/state"),
             Output("body", BodyState, "body/state"),
         ]
         self._hold = threading.Lock()  # on_liveliness comes on a Zenoh thread, steps on the loop's
@@ -85,10 +85,13 @@ class PlantNode(Node):
             self.emit("plant.fault", fault, level="critical" if sample.stopped else "error", tick=tick)
         b = sample.body
         return {
-            "state": [
-                WheelState(tick=tick, t=sample.t, wheel=i, angle=w.angle, omega=w.omega, load=w.load)
-                for i, w in enumerate(sample.wheels)
-            ],
+            "state": WheelStates(
+                tick=tick,
+                t=sample.t,
+                angle=[w.angle for w in sample.wheels],
+                omega=[w.omega for w in sample.wheels],
+                load=[w.load for w in sample.wheels],
+            ),
             "body": BodyState(
                 tick=tick,
                 t=sample.t,

@@ -5,7 +5,7 @@ reader (its `wall_time` timeline), and a probe, a Zenoh client of the run's rout
 stamps what it hears with its own wall clock. The recording is the measure; the probe
 stands in only where the recorder is the process that was killed.
 
-"Torque" is the plant's `WheelState.load`, the torque it actually applied after the
+"Torque" is the plant's `WheelStates.load`, the torque it actually applied after the
 motor's limits: measured at the last hop, not at what a drive meant to send.
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import zenoh
 
 from schemas.codec import decode
-from schemas.messages import Event, WheelState
+from schemas.messages import Event, WheelStates
 from services.recorder.inspect import Recording
 from stack.session import open_client
 
@@ -61,15 +61,15 @@ class Probe:
         self.session = open_client(endpoints)
         ns = f"holostep/{robot}"
         self.subs = [
-            self.session.declare_subscriber(f"{ns}/wheel/*/state", self._state),
+            self.session.declare_subscriber(f"{ns}/wheels/state", self._state),
             self.session.declare_subscriber(f"{ns}/event/**", self._event),
         ]
 
     def _state(self, sample: zenoh.Sample) -> None:
         now = time.time()
-        m = decode(sample.payload.to_bytes(), sample.encoding, WheelState)
+        m = decode(sample.payload.to_bytes(), sample.encoding, WheelStates)
         with self.lock:
-            self.timeline.loads.setdefault(m.tick, {})[m.wheel] = (now, m.load)
+            self.timeline.loads.setdefault(m.tick, {}).update({i: (now, load) for i, load in enumerate(m.load)})
 
     def _event(self, sample: zenoh.Sample) -> None:
         m = decode(sample.payload.to_bytes(), sample.encoding, Event)

@@ -26,12 +26,12 @@ from schemas.messages import (
     SupervisorStatus,
     TelemetryBatch,
     WheelCommand,
-    WheelReference,
-    WheelState,
+    WheelReferences,
+    WheelStates,
 )
 
 N = 7
-WRONG_TYPES = (WheelState, WheelReference, SupervisorStatus, BodyCommand, WheelCommand)
+WRONG_TYPES = (WheelStates, WheelReferences, SupervisorStatus, BodyCommand, WheelCommand)
 KINDS = ("bytes", "encoding", "truncated", "field_type", "version", "wrong_type", "nan_inf", "big_int", "extreme")
 HUGE = (1e300, -1e300, 1.7976931348623157e308, -1.7976931348623157e308, 3.5e6, 1e30)
 # Types a fuzz payload must never be a valid message of: each would end or steer the run on purpose.
@@ -39,7 +39,7 @@ NEVER_VALID = (EStop, Resume, RunInfo, Event, BodyState, TelemetryBatch)
 # Messages that are valid but absurd go only where the stack must clamp them (torque at the plant,
 # references and factors in the drive, a body twist in the supervisor); a valid e-stop, resume, run
 # start, event or body state would be a different test (who may send what: the --secure issue).
-EXTREME_OK = (WheelCommand, WheelReference, SlipEstimate, BodyCommand)
+EXTREME_OK = (WheelCommand, WheelReferences, SlipEstimate, BodyCommand)
 
 
 def sample_of(cls: type[Message], rng: random.Random, wheel: int = 0) -> Message:
@@ -47,8 +47,8 @@ def sample_of(cls: type[Message], rng: random.Random, wheel: int = 0) -> Message
     tick = rng.randrange(0, 10_000)
     n = N
     made: dict[type, Message] = {
-        WheelState: WheelState(tick=tick, t=0.01 * tick, wheel=wheel, angle=0.1, omega=1.0, load=0.2),
-        WheelReference: WheelReference(tick=tick, wheel=wheel, v_ref=0.2),
+        WheelStates: WheelStates(tick=tick, t=0.01 * tick, angle=[0.1] * n, omega=[1.0] * n, load=[0.2] * n),
+        WheelReferences: WheelReferences(tick=tick, v_ref=[0.2] * n),
         WheelCommand: WheelCommand(tick=tick, wheel=wheel, torque=0.5, v_ref=0.2, v=0.1, tau=0.5),
         SlipEstimate: SlipEstimate(
             tick=tick, method="fuzz", e=[0.0] * n, cond1=[False] * n, cond2=[False] * n, c_i=[1.0] * n, c=1.0
@@ -61,7 +61,7 @@ def sample_of(cls: type[Message], rng: random.Random, wheel: int = 0) -> Message
         RunInfo: RunInfo(run="fuzz", robot="fuzz", mode="realtime", seed=0, control_hz=200.0, nodes=[]),
         Event: Event(source="fuzz", kind="x", wall_time=0.0),
         TelemetryBatch: TelemetryBatch(
-            source="fuzz", entries=[("wheel/0/state", tick, 0.0, "WheelState/1", {"tick": tick})]
+            source="fuzz", entries=[("wheels/state", tick, 0.0, "WheelStates/1", {"tick": tick})]
         ),
     }
     return made[cls]
@@ -73,10 +73,10 @@ def keys_of_default_set() -> dict[str, type[Message]]:
     out: dict[str, type[Message]] = {}
     for i in range(N):
         out[f"wheel/{i}/command"] = WheelCommand
-        out[f"wheel/{i}/state"] = WheelState
-        out[f"wheel/{i}/ref"] = WheelReference
     out.update(
         {
+            "wheels/state": WheelStates,
+            "wheels/ref": WheelReferences,
             "slip/estimate": SlipEstimate,
             "supervisor/status": SupervisorStatus,
             "body/state": BodyState,
@@ -175,6 +175,8 @@ def _one(j: int, huge: bool, rng: random.Random, keys: dict[str, type[Message]])
         fields = _float_fields(msg)
         if cls is SlipEstimate:
             d["scale"] = [rng.choice(HUGE) for _ in range(N)]
+        if cls is WheelReferences:
+            d["v_ref"] = [rng.choice(HUGE) for _ in range(N)]
         for f in rng.sample(fields, k=max(1, len(fields) // 2)) if fields else []:
             d[f] = rng.choice(HUGE)
         data = json.dumps(d).encode()

@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
-from schemas.messages import WheelCommand, WheelState
+from schemas.messages import WheelCommand, WheelStates
 from stack.node import Input, Node, NodeContext, Output
 
 
@@ -20,19 +20,19 @@ class StandinDrive(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.dt = 1.0 / ctx.compose.rates.control_hz
-        self.inputs = [Input("state", WheelState, "wheel/{i}/state", trigger=True, max_age=0.1)]
+        self.inputs = [Input("state", WheelStates, "wheels/state", trigger=True, max_age=0.1)]
         self.outputs = [Output("command", WheelCommand, "wheel/{i}/command")]
         self.done = False
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
-        state: WheelState | None = inputs["state"]
+        state: WheelStates | None = inputs["state"]
         if state is not None and state.t >= self.ctx.settings.seconds and self.ctx.index == 0 and not self.done:
             self.done = True
             self.emit(
                 "run.finished",
-                f"wheel 0 at {state.omega:.4f} rad/s after {state.t:.2f} s",
+                f"wheel 0 at {state.omega[0]:.4f} rad/s after {state.t:.2f} s",
                 ok=True,
-                omega=state.omega,
+                omega=state.omega[0],
                 t=state.t,
             )
         return {

@@ -97,7 +97,7 @@ def test_flat_twist_is_tracked_within_5_percent_for_20_s_with_no_gap(tmp_path):
     verify(rrd)
     summary = inspect_json(rrd)
     assert summary["gaps"] == 0 and summary["duration_s"] >= 20.0
-    assert summary["messages"]["wheel/3/state"] >= 4000
+    assert summary["messages"]["wheels/state"] >= 4000
     rec = read(rrd)
     for leaf, want in (("vx", 0.2), ("vy", 0.1), ("wz", 0.3)):
         series = rec.scalar(f"/body/{leaf}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from schemas.messages import SlipEstimate, WheelReference, WheelState
+from schemas.messages import SlipEstimate, WheelReferences, WheelStates
 from services.drive.service import DriveAgent, Settings
 from stack.compose import load
 from stack.node import NodeContext
@@ -22,10 +22,15 @@ def estimate(c, scale=None):
     )
 
 
-def inputs(omega=0.0, v_ref=0.25, est=None, tick=5, torque_off=False):
+def inputs(omega=0.0, v_ref=0.25, est=None, tick=5, torque_off=False, n=7):
+    """Wheel 2's entries are the given ones; the other wheels' differ, so a drive reading the wrong one shows."""
     return {
-        "state": WheelState(tick=tick, t=0.0, wheel=2, angle=0.0, omega=omega, load=0.0),
-        "ref": WheelReference(tick=tick - 1, wheel=2, v_ref=v_ref, torque_off=torque_off),
+        "state": WheelStates(
+            tick=tick, t=0.0, angle=[0.0] * n, omega=[omega if i == 2 else 99.0 for i in range(n)], load=[0.0] * n
+        ),
+        "ref": WheelReferences(
+            tick=tick - 1, v_ref=[v_ref if i == 2 else -9.0 for i in range(n)], torque_off=torque_off
+        ),
         "estimate": est,
     }
 
@@ -57,6 +62,15 @@ def test_stale_inputs_mean_zero_torque(tmp_path, missing):
     a.step(5, inputs(omega=0.0))
     data = inputs(omega=0.0, tick=6)
     data[missing] = None
+    out = a.step(6, data)
+    assert out["command"].torque == 0.0 and out["command"].tau == 0.0
+
+
+@pytest.mark.parametrize("missing", ["state", "ref"])
+def test_a_message_without_this_wheel_means_zero_torque(tmp_path, missing):
+    a = agent(tmp_path)
+    data = inputs(omega=-20.0, v_ref=0.0, tick=6)
+    data[missing] = inputs(omega=-20.0, v_ref=0.0, tick=6, n=2)[missing]  # another vehicle's: wheels 0 and 1
     out = a.step(6, data)
     assert out["command"].torque == 0.0 and out["command"].tau == 0.0
 

@@ -294,6 +294,18 @@ def test_faulty_reading_flags_nothing(bad: float) -> None:
         arr[4] = saved
 
 
+def test_absurd_finite_readings_still_make_a_valid_message() -> None:
+    """1.8e308 against -1.8e308 overflows the speed error to inf: the fuzz test crashed the
+    estimator's SlipEstimate with it. The tick flags nothing and reports finite numbers."""
+    from schemas.messages import SlipEstimate
+
+    big = 1.7976931348623157e308
+    v_ref, v, tau = [-big] + V_REF[1:], [big] + [0.25] * 6, [big] + [0.5] * 6
+    est = SlipEstimator(DEFAULT, 7, 0.001).step(v_ref, v, tau)
+    assert not any(est.cond2) and est.c == 1.0
+    SlipEstimate(tick=0, method="proposed", e=est.e, cond1=est.cond1, cond2=est.cond2, c_i=est.c_i, c=est.c)
+
+
 # --- invariants --------------------------------------------------------------------------------
 
 

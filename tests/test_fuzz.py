@@ -21,7 +21,7 @@ import pytest
 import zenoh
 
 from schemas.codec import SchemaError, decode
-from schemas.messages import Event, RunInfo, TelemetryBatch, WheelState
+from schemas.messages import Event, RunInfo, TelemetryBatch, WheelStates
 from services.recorder.service import Recorder
 from services.vehicle import load_vehicle
 from stack.session import open_client
@@ -43,10 +43,11 @@ def subscribers(rel: str) -> list[str]:
     parts = rel.split("/")
     if rel == "run/start":
         return ["sim", *(f"drive.{i}" for i in range(7)), "estimator", "supervisor"]
-    if parts[0] == "wheel":
-        leaf, i = parts[2], parts[1]
-        return {"command": ["sim", "estimator"], "state": [f"drive.{i}"], "ref": [f"drive.{i}"]}[leaf]
+    if parts[0] == "wheel":  # wheel/{i}/command
+        return {"command": ["sim", "estimator"]}[parts[2]]
     return {
+        "wheels/state": [f"drive.{i}" for i in range(7)],
+        "wheels/ref": [f"drive.{i}" for i in range(7)],
         "slip/estimate": [f"drive.{i}" for i in range(7)],
         "supervisor/status": ["sim"],
         "body/state": ["supervisor"],
@@ -74,6 +75,7 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     types = keys_of_default_set()
     proc = start_holostep(
         "up", "compose/step125.yaml", "--set", "mode=realtime", "--set", "supervisor.time_limit_s=300",
+        "--set", "supervisor.speed=0",  # standing still: no climb ends the run while the burst is worked through
         "--run-dir", str(tmp_path),
     )  # fmt: skip
     reap.append(proc)
@@ -105,11 +107,11 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     def on_state(sample: zenoh.Sample) -> None:
         """The plant's states, and the fuzz's own that parse (small values: they cannot hide a breach)."""
         with contextlib.suppress(SchemaError):
-            loads.append(decode(sample.payload.to_bytes(), sample.encoding, WheelState).load)
+            loads.extend(decode(sample.payload.to_bytes(), sample.encoding, WheelStates).load)
 
     subs = [
         session.declare_subscriber(f"{NS}/event/**", on_event),
-        session.declare_subscriber(f"{NS}/wheel/*/state", on_state),
+        session.declare_subscriber(f"{NS}/wheels/state", on_state),
     ]
     pubs = {
         rel: session.declare_publisher(

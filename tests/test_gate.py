@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from schemas.messages import WheelCommand, WheelReference
+from schemas.messages import WheelCommand, WheelReferences
 from stack.gate import TickGate
 from stack.node import Input
 
@@ -23,15 +23,15 @@ def test_fan_in_waits_for_every_replica_and_orders_by_index():
 
 
 def test_delayed_input_uses_the_previous_tick_and_none_before_start():
-    gate = TickGate([Input("r", WheelReference, "wheel/0/ref", delay=1)])
+    gate = TickGate([Input("r", WheelReferences, "wheels/ref", delay=1)])
     assert gate.ready(0)
     assert gate.take(0) == {"r": None}
     assert not gate.ready(1)
-    gate.offer("r", "wheel/0/ref", WheelReference(tick=1, wheel=0, v_ref=2.0))
+    gate.offer("r", "wheels/ref", WheelReferences(tick=1, v_ref=[2.0]))
     assert not gate.ready(1), "tick 1 needs the reference of tick 0"
-    gate.offer("r", "wheel/0/ref", WheelReference(tick=0, wheel=0, v_ref=1.0))
-    assert gate.take(1)["r"].v_ref == 1.0
-    assert gate.take(2)["r"].v_ref == 2.0
+    gate.offer("r", "wheels/ref", WheelReferences(tick=0, v_ref=[1.0]))
+    assert gate.take(1)["r"].v_ref == [1.0]
+    assert gate.take(2)["r"].v_ref == [2.0]
 
 
 def test_late_copies_of_consumed_ticks_are_dropped():

@@ -30,7 +30,7 @@ def test_torque_beyond_the_motor_limit_is_clamped_and_logged(plant):
     limit = node.torque_limit
     node.step(0, {"commands": None, "estop": None, "status": None})
     out = node.step(1, {"commands": commands([1e300, -1e300, 2 * limit, 0.5, 0, 0, 0]), "estop": None, "status": None})
-    loads = [s.load for s in out["state"]]
+    loads = out["state"].load
     assert all(abs(v) <= limit for v in loads)
     assert loads[0] > 0 > loads[1], "clamped to the limit with the command's sign, not zeroed"
     clamps = [d for k, _, d in events if k == "command.clamped"]
@@ -42,7 +42,7 @@ def test_a_lockstep_timeout_latches_zero_torque(plant):
     node.step(0, {"commands": None, "estop": None, "status": None})
     node.on_fault(1, "tick 1: no commands within 5 s")
     out = node.step(1, {"commands": commands([2.0] * 7), "estop": None, "status": None})
-    assert [s.load for s in out["state"]] == [0.0] * 7
+    assert out["state"].load == [0.0] * 7
     assert ("plant.zero_torque", "error") in [(k, lv) for k, lv, _ in events]
 
 
@@ -55,10 +55,10 @@ def test_a_lost_node_holds_zero_torque_until_the_supervisor_drives_again_after_i
     drive = {"commands": commands([2.0] * 7), "estop": None}
     node.step(0, {**drive, "commands": None, "status": None})
     node.on_liveliness("drive.3", False)
-    assert [s.load for s in node.step(1, {**drive, "status": status("driving")})["state"]] == [0.0] * 7, (
+    assert node.step(1, {**drive, "status": status("driving")})["state"].load == [0.0] * 7, (
         "a status from before the supervisor saw the loss releases nothing"
     )
-    assert [s.load for s in node.step(2, {**drive, "status": status("fault")})["state"]] == [0.0] * 7
+    assert node.step(2, {**drive, "status": status("fault")})["state"].load == [0.0] * 7
     node.on_liveliness("drive.3", True)
-    assert all(s.load != 0.0 for s in node.step(3, {**drive, "status": status("driving")})["state"])
+    assert all(load != 0.0 for load in node.step(3, {**drive, "status": status("driving")})["state"].load)
     assert [k for k, _, _ in events] == ["plant.zero_torque", "plant.released"]

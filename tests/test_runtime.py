@@ -106,14 +106,14 @@ def test_malformed_payloads_are_rejected_counted_and_the_node_keeps_stepping(tmp
     sub = session.declare_subscriber("holostep/toy/event/**", on_event)
     good_cmd, cmd_enc = encode(WheelCommand(tick=0, wheel=3, torque=1.0, v_ref=0.0, v=0.0, tau=1.0))
     bad = [
-        (b"{not json", "application/json;holostep.WheelState/1"),
-        (b'{"tick": 1}', "application/json;holostep.WheelState/1"),
-        (b'{"tick":1,"t":0,"wheel":3,"angle":0,"omega":0,"load":0}', "application/json;holostep.WheelState/9"),
+        (b"{not json", "application/json;holostep.WheelStates/1"),
+        (b'{"tick": 1}', "application/json;holostep.WheelStates/1"),
+        (b'{"tick":1,"t":0,"angle":[0],"omega":[0],"load":[0]}', "application/json;holostep.WheelStates/9"),
         (good_cmd, str(cmd_enc)),  # a well-formed message of the wrong type
         (b"\x00\xff" * 50, "application/octet-stream"),
     ]
     per_key = 20
-    for key, bad_for_key in (("holostep/toy/wheel/3/state", bad), ("holostep/toy/toy/gain", bad)):
+    for key, bad_for_key in (("holostep/toy/wheels/state", bad), ("holostep/toy/toy/gain", bad)):
         for n in range(per_key):
             payload, enc = bad_for_key[n % len(bad_for_key)]
             session.put(key, payload, encoding=zenoh.Encoding(enc))
@@ -124,6 +124,6 @@ def test_malformed_payloads_are_rejected_counted_and_the_node_keeps_stepping(tmp
     sub.undeclare()
     session.close()
     assert proc.returncode == 0, out[-3000:]
-    assert rejected.get(("3/state", "agent.3")) == per_key
+    assert rejected.get(("wheels/state", "agent.3")) == per_key
     assert rejected.get(("toy/gain", "agent.3")) == per_key + 1
     assert finished and finished[0].data["ok"]

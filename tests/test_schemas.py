@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from schemas.codec import SchemaError, decode, decode_batch, encode, encode_batch, encoding_of, type_of_encoding
 from schemas.export import JSON_DIR, rendered
-from schemas.messages import ALL_TYPES, WheelCommand, WheelState
+from schemas.messages import ALL_TYPES, WheelCommand, WheelStates
 
 FINITE = st.floats(allow_nan=False, allow_infinity=False, width=64)
 JSON_SCALAR = st.one_of(st.none(), st.booleans(), st.integers(-(2**53), 2**53), FINITE, st.text(max_size=8))
@@ -60,7 +60,15 @@ def _strategy(ann: Any, info=None):
 
 
 def messages(cls):
-    return st.builds(cls, **{name: _strategy(f.annotation, f) for name, f in cls.model_fields.items()})
+    fields = {name: _strategy(f.annotation, f) for name, f in cls.model_fields.items()}
+    if cls is WheelStates:  # one entry per wheel in each list: draw the wheel count first
+        per_wheel = st.integers(0, 8).flatmap(lambda n: st.tuples(*[st.lists(FINITE, min_size=n, max_size=n)] * 3))
+        return per_wheel.flatmap(
+            lambda lists: st.builds(
+                cls, **{**fields, "angle": st.just(lists[0]), "omega": st.just(lists[1]), "load": st.just(lists[2])}
+            )
+        )
+    return st.builds(cls, **fields)
 
 
 def test_exported_json_schemas_are_in_sync():
@@ -82,20 +90,21 @@ def test_round_trip(cls):
 
 
 def test_encoding_names_type_and_version():
-    assert str(encoding_of(WheelState)) == "application/json;holostep.WheelState/1"
+    assert str(encoding_of(WheelStates)) == "application/json;holostep.WheelStates/1"
 
 
 @pytest.mark.parametrize(
     "payload, encoding",
     [
-        (b"{not json", "application/json;holostep.WheelState/1"),
-        (b'{"tick": 1}', "application/json;holostep.WheelState/1"),
-        (b'{"tick":1,"t":0,"wheel":0,"angle":NaN,"omega":0,"load":0}', "application/json;holostep.WheelState/1"),
-        (b'{"tick":-1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "application/json;holostep.WheelState/1"),
-        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0,"x":1}', "application/json;holostep.WheelState/1"),
-        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "application/json;holostep.WheelState/2"),
-        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "application/json;holostep.WheelCommand/1"),
-        (b'{"tick":1,"t":0,"wheel":0,"angle":0,"omega":0,"load":0}', "text/plain"),
+        (b"{not json", "application/json;holostep.WheelStates/1"),
+        (b'{"tick": 1}', "application/json;holostep.WheelStates/1"),
+        (b'{"tick":1,"t":0,"angle":[NaN],"omega":[0],"load":[0]}', "application/json;holostep.WheelStates/1"),
+        (b'{"tick":-1,"t":0,"angle":[0],"omega":[0],"load":[0]}', "application/json;holostep.WheelStates/1"),
+        (b'{"tick":1,"t":0,"angle":[0],"omega":[0],"load":[0],"x":1}', "application/json;holostep.WheelStates/1"),
+        (b'{"tick":1,"t":0,"angle":[0],"omega":[0],"load":[0]}', "application/json;holostep.WheelStates/2"),
+        (b'{"tick":1,"t":0,"angle":[0],"omega":[0],"load":[0]}', "application/json;holostep.WheelCommand/1"),
+        (b'{"tick":1,"t":0,"angle":[0],"omega":[0],"load":[0]}', "text/plain"),
+        (b'{"tick":1,"t":0,"angle":[0,0],"omega":[0],"load":[0]}', "application/json;holostep.WheelStates/1"),
     ],
     ids=[
         "bad-json",
@@ -106,11 +115,12 @@ def test_encoding_names_type_and_version():
         "wrong-version",
         "wrong-type",
         "no-schema",
+        "uneven-wheels",
     ],
 )
 def test_bad_payloads_raise_one_error_type(payload, encoding):
     with pytest.raises(SchemaError):
-        decode(payload, encoding, WheelState)
+        decode(payload, encoding, WheelStates)
 
 
 def test_unknown_encoding_is_refused():
@@ -120,18 +130,18 @@ def test_unknown_encoding_is_refused():
 
 
 def test_a_telemetry_batch_carries_each_message_typed_and_refuses_bad_entries_alone():
-    good = WheelState(tick=3, t=0.015, wheel=2, angle=0.5, omega=1.0, load=0.2)
+    good = WheelStates(tick=3, t=0.015, angle=[0.5], omega=[1.0], load=[0.2])
     cmd = WheelCommand(tick=3, wheel=2, torque=0.1, v_ref=0.25, v=0.2, tau=0.2)
     payload, enc = encode_batch(
         "sim",
         [
-            ("wheel/2/state", 7, 1.5e9, WheelState, encode(good)[0]),
+            ("wheels/state", 7, 1.5e9, WheelStates, encode(good)[0]),
             ("wheel/2/command", 8, 1.5e9 + 0.25, WheelCommand, encode(cmd)[0]),
         ],
     )
     entries, refused = decode_batch(payload, enc, "sim")
-    assert entries == [("wheel/2/state", 7, 1.5e9, good), ("wheel/2/command", 8, 1.5e9 + 0.25, cmd)] and refused == []
-    bad = payload.replace(b'"omega":1.0', b'"omega":"fast"').replace(b"WheelCommand/2", b"WheelCommand/1")
+    assert entries == [("wheels/state", 7, 1.5e9, good), ("wheel/2/command", 8, 1.5e9 + 0.25, cmd)] and refused == []
+    bad = payload.replace(b'"omega":[1.0]', b'"omega":"fast"').replace(b"WheelCommand/2", b"WheelCommand/1")
     entries, refused = decode_batch(bad, enc, "sim")
     assert entries == [] and len(refused) == 2
     assert "omega" in refused[0] and "unknown entry type" in refused[1]

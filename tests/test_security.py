@@ -54,21 +54,21 @@ def puts_of(acl: dict, subject: str) -> set[str]:
 def test_acl_gives_each_node_only_its_own_outputs(tmp_path):
     acl = security.access_control("flat", declarations(tmp_path))
     assert acl["enabled"] and acl["default_permission"] == "deny"
-    assert puts_of(acl, "sim") == {"wheel/*/state", "body/state", "event/sim", "telemetry/sim"}
+    assert puts_of(acl, "sim") == {"wheels/state", "body/state", "event/sim", "telemetry/sim"}
     for i in range(7):
         puts = puts_of(acl, f"drive.{i}")
         assert puts == {f"wheel/{i}/command", f"event/drive.{i}", f"telemetry/drive.{i}"}, puts
         others = [k for k in puts if "*" in k or (k.startswith("wheel/") and not k.startswith(f"wheel/{i}/"))]
         assert others == [], others  # nothing of another wheel's, no wildcard
     assert puts_of(acl, "supervisor") == {
-        "wheel/*/ref",
+        "wheels/ref",
         "supervisor/status",
         "event/supervisor",
         "telemetry/supervisor",
     }
     assert puts_of(acl, "recorder") == {"event/recorder"}
     assert puts_of(acl, security.OPERATOR) == {"estop", "body/command", "resume"}  # side inputs no node puts
-    state_owners = [s["id"] for s in acl["subjects"] if "wheel/*/state" in puts_of(acl, s["id"])]
+    state_owners = [s["id"] for s in acl["subjects"] if "wheels/state" in puts_of(acl, s["id"])]
     assert state_owners == ["sim"]
     every_subject_has_a_user = all(s.get("usernames") for s in acl["subjects"])
     assert every_subject_has_a_user  # no wildcard subject: an unknown user matches no policy

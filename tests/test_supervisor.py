@@ -35,9 +35,9 @@ def test_references_follow_the_twist_after_the_ramp(tmp_path):
     node, _ = supervisor(tmp_path, twist=[0.2, 0.1, 0.3], ramp_s=0.5)
     out = step(node, 200, 1.0)
     want = flat_wheel_speeds(node.vehicle, 0.2, 0.1, 0.3)
-    assert [r.v_ref for r in out["ref"]] == pytest.approx(want)
+    assert out["ref"].v_ref == pytest.approx(want)
     half = step(node, 201, 0.25)  # a quarter second in: half the ramp
-    assert [r.v_ref for r in half["ref"]] == pytest.approx([v / 2 for v in want])
+    assert half["ref"].v_ref == pytest.approx([v / 2 for v in want])
     assert out["status"].phase == "driving"
 
 
@@ -56,7 +56,7 @@ def test_step_mission_climbs_only_when_past_the_face_and_up(tmp_path):
     assert step(node, 2, 1.1, x=1.5, z=0.33, pitch=0.9)["status"].phase == "driving", "tilted: not upright"
     assert step(node, 3, 1.2, x=1.5, z=0.33)["status"].phase == "stopping"
     out = step(node, 4, 1.4, x=1.5, z=0.33)
-    assert out["status"].phase == "done" and all(r.v_ref == 0.0 for r in out["ref"])
+    assert out["status"].phase == "done" and all(v == 0.0 for v in out["ref"].v_ref)
     assert [e[2]["climbed"] for e in events if e[0] == "run.finished"] == [True]
 
 
@@ -69,12 +69,12 @@ def test_time_limit_fails_a_step_mission(tmp_path):
 
 def test_estop_means_zero_references_and_a_fault(tmp_path):
     node, events = supervisor(tmp_path, twist=[0.2, 0.0, 0.0])
-    assert any(r.v_ref != 0 for r in step(node, 300, 1.5)["ref"])
+    assert any(v != 0 for v in step(node, 300, 1.5)["ref"].v_ref)
     out = step(node, 301, 1.505, estop=EStop(source="test", reason="button"))
-    assert all(r.v_ref == 0.0 for r in out["ref"]) and out["status"].phase == "fault"
+    assert all(v == 0.0 for v in out["ref"].v_ref) and out["status"].phase == "fault"
     assert "button" in out["status"].fault
     assert ("fault.safe_stop", "critical") in [(k, lv) for k, lv, _ in events]
-    assert all(r.v_ref == 0.0 for r in step(node, 302, 1.51)["ref"]), "a fault latches"
+    assert all(v == 0.0 for v in step(node, 302, 1.51)["ref"].v_ref), "a fault latches"
 
 
 def test_lost_node_means_a_safe_stop(tmp_path):
@@ -84,7 +84,7 @@ def test_lost_node_means_a_safe_stop(tmp_path):
     node.on_liveliness("drive.3", False)
     out = step(node, 301, 1.505)
     assert out["status"].phase == "fault" and "drive.3" in out["status"].fault
-    assert all(r.v_ref == 0.0 for r in out["ref"])
+    assert all(v == 0.0 for v in out["ref"].v_ref)
 
 
 def test_a_lost_node_is_reported_at_once_without_a_step(tmp_path):
@@ -106,10 +106,10 @@ def test_a_restarted_drive_leaves_a_safe_stop_that_only_a_resume_ends(tmp_path):
     assert step(node, 301, 1.505, resume=early)["status"].phase == "fault", "a resume counts once"
     out = step(node, 302, 1.51, resume=Resume(source="test", reason="go"))
     assert out["status"].phase == "driving" and "run.resumed" in [k for k, _, _ in events]
-    assert all(r.v_ref == 0.0 for r in out["ref"]), "the start ramp runs again from the resume"
+    assert all(v == 0.0 for v in out["ref"].v_ref), "the start ramp runs again from the resume"
     later = step(node, 402, 1.76)  # half the ramp after the resume
     want = flat_wheel_speeds(node.vehicle, 0.1, 0.0, 0.0)
-    assert [r.v_ref for r in later["ref"]] == pytest.approx(want)
+    assert later["ref"].v_ref == pytest.approx(want)
 
 
 def test_an_estop_is_not_resumable(tmp_path):
@@ -123,7 +123,7 @@ def test_backward_drives_toward_negative_x(tmp_path):
     node, _ = supervisor(tmp_path, "compose/step125.yaml", sets=["scene.direction=backward"])
     vehicle = load_vehicle(node.ctx.compose.vehicle)
     out = step(node, 400, 2.0)
-    assert [r.v_ref for r in out["ref"]] == pytest.approx(flat_wheel_speeds(vehicle, -0.25, 0.0, 0.0))
+    assert out["ref"].v_ref == pytest.approx(flat_wheel_speeds(vehicle, -0.25, 0.0, 0.0))
 
 
 def test_a_body_command_past_the_limits_is_refused_and_the_last_good_one_kept(tmp_path):
@@ -133,7 +133,7 @@ def test_a_body_command_past_the_limits_is_refused_and_the_last_good_one_kept(tm
     )
     mad = BodyCommand(vx=1e300, vy=0.0, wz=0.0)
     out = node.step(301, {"body": body(301, 1.505), "estop": None, "resume": None, "command": mad})
-    assert [r.v_ref for r in out["ref"]] == pytest.approx([r.v_ref for r in good["ref"]])
+    assert out["ref"].v_ref == pytest.approx(good["ref"].v_ref)
     assert [k for k, _, _ in events].count("input.refused") == 1
 
 
@@ -141,5 +141,5 @@ def test_a_body_state_of_another_vehicle_is_refused(tmp_path):
     node, events = supervisor(tmp_path)
     wrong = BodyState(tick=3, t=0.015, link_angles=[0.0] * 5, pitch=0.0, roll=0.0)
     out = node.step(3, {"body": wrong, "estop": None, "resume": None, "command": None})
-    assert all(r.v_ref == 0.0 for r in out["ref"]) and out["status"].tick == 3  # zeros: lockstep goes on
+    assert all(v == 0.0 for v in out["ref"].v_ref) and out["status"].tick == 3  # zeros: lockstep goes on
     assert [k for k, _, _ in events] == ["input.refused"]

@@ -11,7 +11,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
-from schemas.messages import SlipEstimate, WheelCommand, WheelState
+from schemas.messages import SlipEstimate, WheelCommand, WheelStates
 from stack.node import Input, Node, NodeContext, Output
 
 
@@ -27,7 +27,7 @@ class ToyPlant(Node):
         self.n = ctx.settings.n
         self.ticks = ctx.settings.ticks
         self.inputs = [Input("commands", WheelCommand, "wheel/*/command", delay=1, count=self.n)]
-        self.outputs = [Output("state", WheelState, "wheel/{wheel}/state")]
+        self.outputs = [Output("state", WheelStates, "wheels/state")]
         self.x = [0.1 * i for i in range(self.n)]
         self.hash = hashlib.sha256()
         self.dt = 1.0 / ctx.compose.rates.control_hz
@@ -44,16 +44,14 @@ class ToyPlant(Node):
             self.emit("run.finished", f"{tick} ticks", ok=True, trajectory_hash=digest)
             return {}
         t = tick * self.dt
-        return {
-            "state": [WheelState(tick=tick, t=t, wheel=i, angle=x, omega=x, load=0.0) for i, x in enumerate(self.x)]
-        }
+        return {"state": WheelStates(tick=tick, t=t, angle=list(self.x), omega=list(self.x), load=[0.0] * self.n)}
 
 
 class ToyAgent(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.inputs = [
-            Input("state", WheelState, "wheel/{i}/state", trigger=True),
+            Input("state", WheelStates, "wheels/state", trigger=True),
             Input("gain", SlipEstimate, "toy/gain", delay=1),
         ]
         self.outputs = [Output("command", WheelCommand, "wheel/{i}/command")]
@@ -66,7 +64,7 @@ class ToyAgent(Node):
             "command": WheelCommand(
                 tick=tick,
                 wheel=self.ctx.index,
-                torque=(tau := 4.0 * gain * (target - state.angle)),
+                torque=(tau := 4.0 * gain * (target - state.angle[self.ctx.index])),
                 v_ref=0.0,
                 v=0.0,
                 tau=tau,

@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from schemas.messages import SlipEstimate, WheelCommand, WheelReference, WheelState
+from schemas.messages import SlipEstimate, WheelCommand, WheelReferences, WheelStates
 from services.drive.controller import ControllerSettings, WheelController
 from services.vehicle import load_vehicle
 from stack.node import Input, Node, NodeContext, Output
@@ -32,21 +32,22 @@ class DriveAgent(Node):
         self.controller = WheelController(ControllerSettings(kp=s.kp, ki=s.ki, torque_limit=limit), dt)
         age = s.max_age_periods * dt
         self.inputs = [
-            Input("state", WheelState, "wheel/{i}/state", trigger=True, max_age=age),
-            Input("ref", WheelReference, "wheel/{i}/ref", delay=1, max_age=age),
+            Input("state", WheelStates, "wheels/state", trigger=True, max_age=age),
+            Input("ref", WheelReferences, "wheels/ref", delay=1, max_age=age),
             Input("estimate", SlipEstimate, "slip/estimate", delay=1, max_age=age),
         ]
         self.outputs = [Output("command", WheelCommand, "wheel/{i}/command")]
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
-        state: WheelState | None = inputs["state"]
-        ref: WheelReference | None = inputs["ref"]
-        if state is None or (ref is None and tick > 0):
-            return self._zero(tick, state)  # deadman: stale inputs in realtime
+        omega = self._mine(inputs["state"], "omega")
+        ref: WheelReferences | None = inputs["ref"]
+        v_ref = self._mine(ref, "v_ref")
+        if omega is None or (v_ref is None and tick > 0):
+            return self._zero(tick, omega)  # deadman: stale inputs in realtime, or none for this wheel
         if ref is not None and ref.torque_off:
-            return self._zero(tick, state)  # safe stop: the torque off, as the supervisor's fault asks
-        v = self.radius * state.omega
-        v_ref = ref.v_ref if ref is not None else 0.0
+            return self._zero(tick, omega)  # safe stop: the torque off, as the supervisor's fault asks
+        v = self.radius * omega
+        v_ref = v_ref if v_ref is not None else 0.0
         out = self.controller.step(v_ref, v, self._factor(inputs["estimate"]))
         return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=out.tau_out, v_ref=v_ref, v=v, tau=out.tau)}
 
@@ -58,9 +59,14 @@ class DriveAgent(Node):
             return est.scale[self.wheel]
         return est.c
 
-    def _zero(self, tick: int, state: WheelState | None) -> dict[str, Any]:
+    def _mine(self, msg: WheelStates | WheelReferences | None, field: str) -> float | None:
+        """This wheel's entry; a message of another vehicle (too few wheels) counts as none."""
+        values = getattr(msg, field) if msg is not None else None
+        return values[self.wheel] if values is not None and self.wheel < len(values) else None
+
+    def _zero(self, tick: int, omega: float | None) -> dict[str, Any]:
         self.controller.reset()
-        v = self.radius * state.omega if state is not None else 0.0
+        v = self.radius * omega if omega is not None else 0.0
         return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=0.0, v_ref=0.0, v=v, tau=0.0)}
 
     def on_fault(self, tick: int, reason: str) -> dict[str, Any]:

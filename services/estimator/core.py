@@ -181,6 +181,9 @@ def estimate(v_ref: Sequence[float], v: Sequence[float], tau: Sequence[float], s
         cond2 = [c1 and loads[i] < (1.0 - s.load_margin) * _others_mean(loads, i) for i, c1 in enumerate(cond1)]
     else:
         cond1, cond2 = [False] * n, [False] * n
+    if not usable:
+        # finite but absurd readings (1e308 - -1e308) overflow to inf, which no message may carry
+        e = [x if math.isfinite(x) else 0.0 for x in e]
     c_i = _METHODS[s.method](loads, cond2)
     c_raw = min(1.0, max(s.c_floor, min(c_i)))
     scale = [min(1.0, max(s.c_floor, x)) for x in c_i] if s.method in PER_WHEEL else None

@@ -24,7 +24,7 @@ from schemas.messages import (
     SlipEstimate,
     SupervisorStatus,
     WheelCommand,
-    WheelState,
+    WheelStates,
 )
 from services.recorder.rrd import RrdWriter
 from services.recorder.summary import RunSummary, dumps, render
@@ -86,11 +86,12 @@ class Recorder(Node):
         self.next_seq[key] = seq + 1  # a restarted publisher starts again at 0: not a gap
 
     # ---- per type ----------------------------------------------------------------------
-    def _wheel_state(self, key: str, m: WheelState) -> None:
-        self.summary.wheel_state(m.tick, m.wheel, m.angle, m.omega, m.load)
+    def _wheel_states(self, key: str, m: WheelStates) -> None:
         w = self.writer
-        for leaf, value in (("angle", m.angle), ("omega", m.omega), ("load", m.load)):
-            w.scalar(f"wheels/{m.wheel}/{leaf}", m.tick, m.t, value)
+        for i, (angle, omega, load) in enumerate(zip(m.angle, m.omega, m.load, strict=True)):
+            self.summary.wheel_state(m.tick, i, angle, omega, load)
+            for leaf, value in (("angle", angle), ("omega", omega), ("load", load)):
+                w.scalar(f"wheels/{i}/{leaf}", m.tick, m.t, value)
 
     def _command(self, key: str, m: WheelCommand) -> None:
         t = m.tick * self.dt
@@ -144,7 +145,7 @@ class Recorder(Node):
         self.writer.text(None, None, "events", f"{key}: {m.model_dump_json()}", "info")
 
     _handlers: dict[type, Any] = {
-        WheelState: _wheel_state,
+        WheelStates: _wheel_states,
         WheelCommand: _command,
         SlipEstimate: _estimate,
         BodyState: _body,

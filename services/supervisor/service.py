@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReference
+from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReferences
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import Input, Node, NodeContext, Output
 
@@ -86,7 +86,7 @@ class Supervisor(Node):
             Input("resume", Resume, "resume", waited=False, operator=True),
         ]
         self.outputs = [
-            Output("ref", WheelReference, "wheel/{wheel}/ref"),
+            Output("ref", WheelReferences, "wheels/ref"),
             Output("status", SupervisorStatus, "supervisor/status"),
         ]
 
@@ -252,10 +252,7 @@ class Supervisor(Node):
             self._refuse(f"non-finite wheel references from the body state of tick {tick}: zero instead", tick)
             refs = [0.0] * len(refs)
         return {
-            "ref": [
-                WheelReference(tick=tick, wheel=i, v_ref=v, torque_off=self.phase == "fault")
-                for i, v in enumerate(refs)
-            ],
+            "ref": WheelReferences(tick=tick, v_ref=refs, torque_off=self.phase == "fault"),
             "status": SupervisorStatus(tick=tick, t=t, phase=self.phase, distance=travelled, fault=self.fault),
         }
 
