@@ -20,10 +20,9 @@ from typing import Any
 
 from schemas.messages import BodyState, EStop, SupervisorStatus, WheelCommand, WheelStates
 from services.plant import Plant
-from stack.node import Input, Node, NodeContext, Output
+from stack.node import EventBudget, Input, Node, NodeContext, Output
 
-CLAMP_EVENTS_IN_FULL = 20  # then one event in CLAMP_EVENT_EVERY, so a flood of bad commands cannot flood the bus
-CLAMP_EVENT_EVERY = 100
+CLAMP_EVENTS = EventBudget(in_full=20)
 
 
 class PlantNode(Node):
@@ -121,7 +120,7 @@ class PlantNode(Node):
             return tau
         safe = math.copysign(self.torque_limit, tau) if math.isfinite(tau) else 0.0
         self.clamped += 1
-        if self.clamped <= CLAMP_EVENTS_IN_FULL or self.clamped % CLAMP_EVENT_EVERY == 0:
+        if CLAMP_EVENTS.allows(self.clamped):
             self.emit(
                 "command.clamped",
                 f"wheel {cmd.wheel}: torque {tau!r} N m beyond the motor limit {self.torque_limit:g}; applied {safe:g}",

@@ -105,6 +105,18 @@ class Node:
         """Release resources; called once on shutdown, in lockstep after the last step."""
 
 
+@dataclass(frozen=True)
+class EventBudget:
+    """An event for each of the first `in_full` times something happens, then for one in `every`:
+    a flood of bad input (a rogue, a broken peer) must not become a flood of events about it."""
+
+    in_full: int
+    every: int = 100
+
+    def allows(self, n: int) -> bool:
+        return n <= self.in_full or n % self.every == 0
+
+
 def make_event(
     source: str, kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any
 ) -> Event:

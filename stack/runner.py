@@ -25,13 +25,12 @@ from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.gate import TickGate
 from stack.latency import LoopLatency
-from stack.node import Input, Node, Outputs, Stats, make_event, output_keys, routed
+from stack.node import EventBudget, Input, Node, Outputs, Stats, make_event, output_keys, routed
 
 log = logging.getLogger("holostep.runner")
 
 SEQ = struct.Struct("<Q")
-REJECT_EVENTS_IN_FULL = 100  # then one event every REJECT_EVENT_EVERY, so a flood cannot flood the bus
-REJECT_EVENT_EVERY = 100
+REJECT_EVENTS = EventBudget(in_full=100)
 SHUTDOWN_GRACE_S = 3.0
 EXIT_STOP_TIMEOUT = 3
 
@@ -182,7 +181,7 @@ class NodeRunner:
         with self.cond:
             n = self.stats.rejected.get(key, 0) + 1
             self.stats.rejected[key] = n
-        if n <= REJECT_EVENTS_IN_FULL or n % REJECT_EVENT_EVERY == 0:
+        if REJECT_EVENTS.allows(n):
             self.emit("input.rejected", f"{key}: {why}", level="warning", key=key, count=n)
 
     # ---- publishing ---------------------------------------------------------------------

@@ -14,10 +14,9 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReferences
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
-from stack.node import Input, Node, NodeContext, Output
+from stack.node import EventBudget, Input, Node, NodeContext, Output
 
-REFUSED_EVENTS_IN_FULL = 20  # then one in REFUSED_EVENT_EVERY, as the runner does for rejected payloads
-REFUSED_EVENT_EVERY = 100
+REFUSED_EVENTS = EventBudget(in_full=20)
 PROGRESS_EVERY_S = 1.0  # sim time between progress events: a person watching a run sees it move
 
 
@@ -168,7 +167,7 @@ class Supervisor(Node):
 
     def _refuse(self, why: str, tick: int | None = None) -> None:
         self.refused += 1
-        if self.refused <= REFUSED_EVENTS_IN_FULL or self.refused % REFUSED_EVENT_EVERY == 0:
+        if REFUSED_EVENTS.allows(self.refused):
             self.emit("input.refused", why, level="warning", tick=tick, count=self.refused)
 
     def _safety(self, tick: int, estop: EStop | None) -> None:
