@@ -176,7 +176,7 @@ def one_rep(ticks: int, workdir: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ticks", type=int, default=2000, help="ticks of traffic per repetition (11 messages each)")
+    ap.add_argument("--ticks", type=int, default=2000, help="ticks of traffic per repetition (12 messages each)")
     ap.add_argument("--reps", type=int, default=3)
     args = ap.parse_args()
     reps = []
