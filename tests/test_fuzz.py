@@ -24,6 +24,7 @@ from schemas.codec import SchemaError, decode
 from schemas.messages import Event, RunInfo, TelemetryBatch, WheelStates
 from services.recorder.service import Recorder
 from services.vehicle import load_vehicle
+from stack.runner import REJECT_EVENTS
 from stack.session import open_client
 from tests.conftest import ROOT, alive, pids, start_holostep, wait_for_line
 from tests.fuzz import accepted_as, accepted_by_recorder, generate, keys_of_default_set
@@ -35,7 +36,7 @@ RECORDER_WATCH = set(Recorder.watch)
 ROBOT = "step125"
 NS = f"holostep/{ROBOT}"
 QUIET_S = 1.5
-CATCH_UP_S = 40.0
+CATCH_UP_S = 90.0
 
 
 def subscribers(rel: str) -> list[str]:
@@ -57,6 +58,24 @@ def subscribers(rel: str) -> list[str]:
         "event/fuzz": [],
         "telemetry/fuzz": [],  # the recorder's
     }[rel]
+
+
+def expected_refusals(payloads, types, children) -> dict[str, Counter]:
+    """Per node, per absolute key: how many of the payloads it must refuse."""
+    want: dict[str, Counter] = {node: Counter() for node in children}
+    for p in payloads:
+        key = f"{NS}/{p.key}"
+        ok = accepted_as(p, types[p.key])
+        for node in subscribers(p.key):
+            want[node][key] += not ok
+        want["recorder"][key] += recorder_refuses(p)
+    return {node: +c for node, c in want.items()}
+
+
+def told(n: int) -> int:
+    """The last refusal count a node's events tell after n refusals on one key (runner.REJECT_EVENTS)."""
+    budget = REJECT_EVENTS
+    return max(k for k in range(1, n + 1) if budget.allows(k)) if n else 0
 
 
 def recorder_refuses(p) -> int:
@@ -92,6 +111,8 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     clamped: list[Event] = []
     loads: list[float] = []
     heard = [time.monotonic()]  # the last refusal event any node sent
+    last_count: dict[tuple[str, str], int] = {}  # (node, key): the highest refusal count its events told
+    want = expected_refusals(payloads, types, children)
 
     def on_event(sample: zenoh.Sample) -> None:
         ev = decode(sample.payload.to_bytes(), sample.encoding, Event)
@@ -101,6 +122,8 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
             crashed.append(ev)
         elif ev.kind == "input.rejected":
             heard[0] = time.monotonic()
+            where = (ev.source, ev.data["key"])
+            last_count[where] = max(last_count.get(where, 0), ev.data["count"])
         elif ev.kind == "command.clamped":
             clamped.append(ev)
 
@@ -125,8 +148,15 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
         for p in payloads:
             pubs[p.key].put(p.data, encoding=zenoh.Encoding(p.encoding))
         sent_s = time.monotonic() - started
-        # The recorder works through the burst seconds after it was sent (each node sends an event for
-        # every refusal up to 100 per key, then every 100th): wait until the refusal events stop.
+
+        # The recorder works through the burst seconds after it was sent, behind every node's events
+        # about it. Each node tells every refusal up to 100 per key, then every 100th: wait until every
+        # node has told the last count it will tell for every key, then until the silent rest is done.
+        def told_all() -> bool:
+            return all(last_count.get((node, key), 0) >= told(n) for node, c in want.items() for key, n in c.items())
+
+        while not told_all() and time.monotonic() - started < CATCH_UP_S:
+            time.sleep(0.1)
         while time.monotonic() - heard[0] < QUIET_S and time.monotonic() - started < CATCH_UP_S:
             time.sleep(0.1)
         caught_up_s = time.monotonic() - started
@@ -149,19 +179,10 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     assert crashed == [], crashed
     assert set(stopped) == set(children), f"no node.stopped from {set(children) - set(stopped)}"
 
-    want: dict[str, Counter] = {node: Counter() for node in children}
     kinds = Counter(p.kind for p in payloads)
-    refused = 0
-    for p in payloads:
-        key = f"{NS}/{p.key}"
-        ok = accepted_as(p, types[p.key])
-        refused += not ok
-        for node in subscribers(p.key):
-            want[node][key] += not ok
-        want["recorder"][key] += recorder_refuses(p)
+    refused = sum(not accepted_as(p, types[p.key]) for p in payloads)
     got = {node: Counter(ev.data["rejected"]) for node, ev in stopped.items()}
     for node in children:
-        want[node] = +want[node]
         assert got[node] == want[node], f"{node}: counted {dict(got[node])}, sent {dict(want[node])}"
 
     assert all(math.isfinite(v) and abs(v) <= limit for v in loads), "a torque beyond the motor limit was applied"
