@@ -32,6 +32,11 @@ log = logging.getLogger("holostep.runner")
 SEQ = struct.Struct("<Q")
 REJECT_EVENTS = EventBudget(in_full=100)
 SHUTDOWN_GRACE_S = 3.0
+# The kernel may hand SIGTERM (the launcher's death, by PR_SET_PDEATHSIG) to one of Zenoh's threads;
+# Python then runs the handler only once the main thread runs bytecode again. So the main thread
+# never sleeps longer than this at a time: a lockstep node whose router is gone, which no message
+# will ever wake, still stops within the grace (it once slept out a whole lockstep timeout).
+SIGNAL_CHECK_S = 0.25
 EXIT_STOP_TIMEOUT = 3
 
 
@@ -235,7 +240,8 @@ class NodeRunner:
     # ---- the loop -----------------------------------------------------------------------
     def run(self) -> None:
         if not self.node.inputs and not self.node.outputs:
-            self.stop.wait()  # an observer (the recorder) has no ticks of its own
+            while not self.stop.wait(SIGNAL_CHECK_S):  # an observer (the recorder) has no ticks of its own
+                pass
             return
         self._wait_start()
         if self.mode == "lockstep":
@@ -246,7 +252,7 @@ class NodeRunner:
     def _wait_start(self) -> None:
         with self.cond:
             while not self.started.is_set() and not self.stop.is_set():
-                self.cond.wait(0.5)
+                self.cond.wait(SIGNAL_CHECK_S)
 
     def _run_lockstep(self) -> None:
         k = 0
@@ -268,7 +274,7 @@ class NodeRunner:
                 if left <= 0:
                     missing = self.gate.missing(k)
                     break
-                self.cond.wait(left)
+                self.cond.wait(min(left, SIGNAL_CHECK_S))
             else:
                 return self.gate.take(k)
         self._fault(k, missing)
@@ -276,7 +282,7 @@ class NodeRunner:
             while not self.gate.ready(k):
                 if self.stop.is_set():
                     return None
-                self.cond.wait(0.5)
+                self.cond.wait(SIGNAL_CHECK_S)
             return self.gate.take(k)
 
     def _fault(self, k: int, missing: list[str]) -> None:
@@ -296,7 +302,7 @@ class NodeRunner:
             with self.cond:
                 if has_trigger:
                     while self.triggered == seen and not self.stop.is_set():
-                        self.cond.wait(0.5)
+                        self.cond.wait(SIGNAL_CHECK_S)
                     seen = self.triggered
                     k = self.gate.trigger_tick if self.gate.trigger_tick is not None else k
                 else:
