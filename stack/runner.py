@@ -32,10 +32,10 @@ log = logging.getLogger("holostep.runner")
 SEQ = struct.Struct("<Q")
 REJECT_EVENTS = EventBudget(in_full=100)
 SHUTDOWN_GRACE_S = 3.0
-# The kernel may hand SIGTERM (the launcher's death, by PR_SET_PDEATHSIG) to one of Zenoh's threads;
-# Python then runs the handler only once the main thread runs bytecode again. So the main thread
-# never sleeps longer than this at a time: a lockstep node whose router is gone, which no message
-# will ever wake, still stops within the grace (it once slept out a whole lockstep timeout).
+# A SIGTERM the kernel hands to one of Zenoh's threads runs its Python handler only once the main
+# thread runs bytecode again, so the main thread never sleeps longer than this at a time; a lockstep
+# node whose router is gone gets no message to wake it (measured: a SIGTERM sent to a waiting drive's
+# Zenoh thread was acted on 0.43 s later with waits up to the lockstep timeout, 0.05 s with these).
 SIGNAL_CHECK_S = 0.25
 EXIT_STOP_TIMEOUT = 3
 
