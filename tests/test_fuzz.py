@@ -5,6 +5,11 @@ router, a Zenoh client that puts the payloads reliably (none lost on the way, so
 must be counted). No node may crash; every refusal is counted per key in the nodes'
 `node.stopped` events; no applied torque is ever non-finite or beyond the motor limit, and
 each clamp is logged by the plant.
+
+A burst's absurd command is applied only if it is the newest for its wheel when the plant
+samples, and the wheel's own drive answers every state: whether any of them wins that race is
+timing. So after the burst the test holds absurd commands on every wheel, far faster than the
+drives answer, until the plant logs a clamp.
 """
 
 from __future__ import annotations
@@ -20,8 +25,8 @@ from collections import Counter
 import pytest
 import zenoh
 
-from schemas.codec import SchemaError, decode
-from schemas.messages import Event, RunInfo, TelemetryBatch, WheelStates
+from schemas.codec import SchemaError, decode, encode
+from schemas.messages import Event, RunInfo, TelemetryBatch, WheelCommand, WheelStates
 from services.recorder.service import Recorder
 from services.vehicle import load_vehicle
 from stack.runner import REJECT_EVENTS
@@ -37,6 +42,8 @@ ROBOT = "step125"
 NS = f"holostep/{ROBOT}"
 QUIET_S = 1.5
 CATCH_UP_S = 90.0
+HOLD_S = 20.0  # the longest the absurd commands are held for a clamp
+HOLD_PERIOD_S = 0.0005  # ten puts per wheel to each drive's one at 200 Hz
 
 
 def subscribers(rel: str) -> list[str]:
@@ -86,6 +93,20 @@ def recorder_refuses(p) -> int:
     if p.key in RECORDER_WATCH or p.key.startswith("event/"):
         return (not accepted_by_recorder(p)) + (p.key == "run/start" and not accepted_as(p, RunInfo))
     return 0
+
+
+def hold_absurd_commands(pubs: dict, clamped: list[Event]) -> int:
+    """Put valid commands with an absurd torque on every wheel until the plant logs a clamp;
+    the number of puts it took (0: the burst's own were clamped already)."""
+    puts = 0
+    deadline = time.monotonic() + HOLD_S
+    while not clamped and time.monotonic() < deadline:
+        for w in range(7):
+            data, enc = encode(WheelCommand(tick=0, wheel=w, torque=1e30, v_ref=0.0, v=0.0, tau=0.0))
+            pubs[f"wheel/{w}/command"].put(data, encoding=enc)
+            puts += 1
+        time.sleep(HOLD_PERIOD_S)
+    return puts
 
 
 def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_motor(tmp_path, reap):
@@ -160,6 +181,7 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
         while time.monotonic() - heard[0] < QUIET_S and time.monotonic() - started < CATCH_UP_S:
             time.sleep(0.1)
         caught_up_s = time.monotonic() - started
+        held_puts = hold_absurd_commands(pubs, clamped)
         running = [n for n, pid in children.items() if alive(pid)]
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
@@ -187,13 +209,15 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
 
     assert all(math.isfinite(v) and abs(v) <= limit for v in loads), "a torque beyond the motor limit was applied"
     extreme_cmds = [p for p in payloads if p.kind == "extreme" and p.key.endswith("/command")]
-    assert extreme_cmds and clamped, "absurd torque commands were sent; the plant logged no clamp"
+    assert extreme_cmds, "the burst sent no absurd torque command"
+    assert clamped, f"absurd torques held on every wheel for {HOLD_S:g} s ({held_puts} puts); the plant logged no clamp"
     assert all(abs(ev.data["applied"]) in (0.0, limit) for ev in clamped)
     total = {node: sum(c.values()) for node, c in got.items()}
     print(
         f"\nfuzz: {COUNT} payloads sent in {sent_s:.1f} s, every node through them {caught_up_s:.1f} s after; "
         f"over {len(types)} keys, {refused} invalid for their key's type; "
         f"by class {dict(kinds)}\nrefusals counted per node {total}\n"
-        f"plant clamps logged: {len(clamped)} (last count {clamped[-1].data['count']}); "
+        f"plant clamps logged: {len(clamped)} (last count {clamped[-1].data['count']}; "
+        f"{held_puts} held absurd commands after the burst); "
         f"{len(loads)} wheel states heard, max |applied torque| {max(map(abs, loads)):.3f} N m (limit {limit:g})"
     )
