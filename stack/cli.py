@@ -164,7 +164,13 @@ def _send(args: argparse.Namespace, key: str, msg: object, what: str) -> int:
         return 1
     try:
         payload, encoding = encode(msg)
-        session.put(keys.absolute(args.robot, key), payload, encoding=encoding)
+        # BLOCK: an operator's e-stop or resume waits for room in the queue, never dropped
+        session.put(
+            keys.absolute(args.robot, key),
+            payload,
+            encoding=encoding,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
         time.sleep(0.2)  # let the put leave before the session closes
     finally:
         session.close()

@@ -144,6 +144,26 @@ def loads_between(probe: Probe, start: float, end: float) -> list[float]:
     return [load for wheels in rows for wall, load in wheels.values() if start <= wall <= end]
 
 
+def resume_until_taken(probe: Probe, endpoint: str, reason: str, timeout: float = 20.0) -> tuple[float, str, str]:
+    """`holostep resume` as an operator gives it: again after each refusal. The launcher says a
+    restarted drive rejoined once it is ready; the supervisor refuses a resume until it has also
+    heard the drive's token, and no fixed wait between the two is safe on a loaded machine."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        sent = time.time()
+        res = holostep("resume", "--robot", ROBOT, "--connect", endpoint, "--reason", reason)
+        assert res.returncode == 0, res.stderr
+        while time.monotonic() < deadline:
+            answers = [ev for ev in probe.snapshot().events if ev[0] >= sent]
+            taken = [ev for ev in answers if "run.resumed" in ev[2]]
+            if taken:
+                return taken[0]
+            if any("resume.refused" in ev[2] for ev in answers):
+                break
+            time.sleep(0.05)
+    raise AssertionError(f"no run.resumed within {timeout} s; got {probe.snapshot().events[-10:]}")
+
+
 def test_a_restarted_drive_leaves_the_run_safely_stopped_until_the_operator_resumes(tmp_path, reap):
     """One run, two faults: drive.3 killed, then drive.5 hung; each time the launcher restarts it
     (the hung one killed first, by PID), torque stays zero, and `holostep resume` drives on."""
@@ -157,11 +177,8 @@ def test_a_restarted_drive_leaves_the_run_safely_stopped_until_the_operator_resu
         for node_id, sig in (("drive.3", signal.SIGKILL), ("drive.5", signal.SIGSTOP)):
             kill_wall = kill(pids(tmp_path)[node_id], sig)
             wait_for_line(proc, f"{node_id} rejoined the run", timeout=60)
-            time.sleep(0.3)
             stopped_until = time.time()
-            res = holostep("resume", "--robot", ROBOT, "--connect", endpoint, "--reason", f"{node_id} is back")
-            assert res.returncode == 0, res.stderr
-            resumed = probe.wait_for_event("run.resumed", after=kill_wall, timeout=10)
+            resumed = resume_until_taken(probe, endpoint, f"{node_id} is back")
             assert node_id in resumed[2]
             time.sleep(1.0)
             moving = loads_between(probe, resumed[0], time.time())
