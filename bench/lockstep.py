@@ -38,6 +38,12 @@ def sets(control_hz: int, seconds: float, session: str) -> list[str]:
 
 
 def holostep_rate(control_hz: int, seconds: float, session: str, tmp: Path) -> tuple[float, int]:
+    ticks, started, finished, per_tick = holostep_run(control_hz, seconds, session, tmp)
+    return ticks / (finished - started), per_tick
+
+
+def holostep_run(control_hz: int, seconds: float, session: str, tmp: Path) -> tuple[int, float, float, int]:
+    """Ticks, the perf_counter times of "run started" and "run finished", and messages per tick."""
     run_dir = tmp / f"up-{control_hz}-{time.monotonic_ns()}"
     cmd = [sys.executable, "-m", "stack.cli", "up", str(COMPOSE), "--run-dir", str(run_dir)]
     for s in sets(control_hz, seconds, session):
@@ -52,10 +58,17 @@ def holostep_rate(control_hz: int, seconds: float, session: str, tmp: Path) -> t
     proc.wait()
     summary = json.loads((run_dir / "summary.json").read_text())
     per_tick = sum(summary["messages"].values()) / max(summary["ticks"], 1)
-    return summary["ticks"] / (finished - started), round(per_tick)
+    return summary["ticks"], started, finished, round(per_tick)
 
 
 def raw_rate(ticks: int, session: str, batch: int) -> float:
+    done, started, finished = raw_run(ticks, session, batch)
+    return done / (finished - started)
+
+
+def raw_run(ticks: int, session: str, batch: int) -> tuple[int, float, float]:
+    """Ticks, and the perf_counter times of the twin plant's first and last tick (this process
+    hosts the twin's router)."""
     import zenoh
 
     router, endpoint = open_router()
@@ -82,6 +95,7 @@ def raw_rate(ticks: int, session: str, batch: int) -> float:
             text=True,
             timeout=600,
         )
+        finished = time.perf_counter()  # the plant prints its result as it exits
         result = json.loads(plant.stdout.strip().splitlines()[-1])
     finally:
         for p in procs:
@@ -89,7 +103,7 @@ def raw_rate(ticks: int, session: str, batch: int) -> float:
             p.wait()
         tok.undeclare()
         router.close()
-    return result["ticks"] / result["seconds"]
+    return result["ticks"], finished - result["seconds"], finished
 
 
 def inprocess_rate(control_hz: int, seconds: float, tmp: Path) -> float:
