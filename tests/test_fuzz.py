@@ -42,6 +42,9 @@ ROBOT = "step125"
 NS = f"holostep/{ROBOT}"
 QUIET_S = 1.5
 CATCH_UP_S = 90.0
+# Liveness is test_faults' subject, not this one's: beside two CPU hogs, 1 run in 8 of the burst's
+# 1-10 MB payloads starved a node past the default 0.5 s lease, and the run stopped, safely.
+LEASE_S = 5.0
 HOLD_S = 20.0  # the longest the absurd commands are held for a clamp
 HOLD_PERIOD_S = 0.0005  # ten puts per wheel to each drive's one at 200 Hz
 
@@ -116,6 +119,7 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     proc = start_holostep(
         "up", "compose/step125.yaml", "--set", "mode=realtime", "--set", "supervisor.time_limit_s=300",
         "--set", "supervisor.speed=0",  # standing still: no climb ends the run while the burst is worked through
+        "--set", f"timeouts.lease_s={LEASE_S}",
         "--run-dir", str(tmp_path),
     )  # fmt: skip
     reap.append(proc)
@@ -136,6 +140,8 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     want = expected_refusals(payloads, types, children)
 
     def on_event(sample: zenoh.Sample) -> None:
+        if str(sample.key_expr).endswith("/fuzz"):
+            return  # the burst's own, mostly invalid
         ev = decode(sample.payload.to_bytes(), sample.encoding, Event)
         if ev.kind == "node.stopped":
             stopped[ev.source] = ev
