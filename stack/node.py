@@ -142,3 +142,4 @@ class Stats:
     rejected: dict[str, int] = field(default_factory=dict)
     received: dict[str, int] = field(default_factory=dict)  # accepted inputs per key: who really got what
     faults: int = 0
+    resent: int = 0  # lockstep: times the last tick's outputs were put again (stack.runner._resend)

@@ -32,6 +32,9 @@ log = logging.getLogger("holostep.runner")
 SEQ = struct.Struct("<Q")
 REJECT_EVENTS = EventBudget(in_full=100)
 SHUTDOWN_GRACE_S = 3.0
+# Lockstep: a tick waited this long puts the last tick's outputs again (a tick takes milliseconds).
+RESEND_S = 0.5
+RESEND_EVENTS = EventBudget(in_full=20)
 # A SIGTERM the kernel hands to one of Zenoh's threads runs its Python handler only once the main
 # thread runs bytecode again, so the main thread never sleeps longer than this at a time; a lockstep
 # node whose router is gone gets no message to wake it (measured: a SIGTERM sent to a waiting drive's
@@ -84,6 +87,7 @@ class NodeRunner:
         self._telemetry: list[tuple[str, int, float, type[Message], bytes]] = []
         self._unflushed_steps = 0
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._last_puts: list[tuple[str, bytes, zenoh.Encoding, int]] = []  # for _resend
         self._events: queue.Queue[Event | None] = queue.Queue()
         self._entities: list[Any] = []
         self._watch_lock = threading.Lock()
@@ -212,18 +216,22 @@ class NodeRunner:
             self._publishers[key] = pub
         return pub
 
-    def _put(self, key: str, msg: Message) -> tuple[bytes, int]:
+    def _put(self, key: str, msg: Message) -> tuple[bytes, zenoh.Encoding, int]:
         payload, encoding = encode(msg)
         seq = self._stamp(key)
         self._publisher(key).put(payload, encoding=encoding, attachment=SEQ.pack(seq))
-        return payload, seq
+        return payload, encoding, seq
 
     def publish(self, outputs: Outputs, flush: bool = False) -> None:
         """Only the loop thread publishes (steps and a fault's safe outputs alike), so the
         telemetry buffer needs no lock; events go out on their own thread, unbatched."""
+        puts = []
         for rel, msg in routed(self._out_keys, outputs):
-            payload, seq = self._put(keys.absolute(self.robot, rel), msg)
+            key = keys.absolute(self.robot, rel)
+            payload, encoding, seq = self._put(key, msg)
+            puts.append((key, payload, encoding, seq))
             self._telemetry.append((rel, seq, time.time(), type(msg), payload))
+        self._last_puts = puts
         self._unflushed_steps += 1
         if flush or self._unflushed_steps >= self.telemetry_ticks:
             self._flush_telemetry()
@@ -263,27 +271,51 @@ class NodeRunner:
 
     def _await_tick(self, k: int) -> dict[str, Any] | None:
         """Inputs of tick k, or None once stopped. Past the timeout: one fault, then keep waiting
-        in the safe state; the launcher decides the run's fate, the node never hangs silently."""
+        in the safe state; the launcher decides the run's fate, the node never hangs silently.
+        Every RESEND_S of waiting, the last tick's outputs go out again (see `_resend`)."""
         deadline = time.monotonic() + (self.first_timeout_s if k == 0 else self.timeout_s)
-        with self.cond:
-            self.waiting_for = k
-            while not self.gate.ready(k):
-                left = deadline - time.monotonic()
-                if self.stop.is_set():
-                    return None
-                if left <= 0:
-                    missing = self.gate.missing(k)
-                    break
-                self.cond.wait(min(left, SIGNAL_CHECK_S))
+        faulted = False
+        while True:
+            until = time.monotonic() + RESEND_S
+            with self.cond:
+                self.waiting_for = k
+                while not self.gate.ready(k):
+                    now = time.monotonic()
+                    if self.stop.is_set():
+                        return None
+                    if now >= until or (now >= deadline and not faulted):
+                        missing = self.gate.missing(k)
+                        break
+                    wake = until if faulted else min(until, deadline)
+                    self.cond.wait(min(wake - now, SIGNAL_CHECK_S))
+                else:
+                    return self.gate.take(k)
+            if not faulted and time.monotonic() >= deadline:
+                self._fault(k, missing)
+                faulted = True
             else:
-                return self.gate.take(k)
-        self._fault(k, missing)
-        with self.cond:
-            while not self.gate.ready(k):
-                if self.stop.is_set():
-                    return None
-                self.cond.wait(SIGNAL_CHECK_S)
-            return self.gate.take(k)
+                self._resend(k, missing)
+
+    def _resend(self, k: int, missing: list[str]) -> None:
+        """Put the last tick's outputs again, the same bytes and sequence numbers. A put made
+        before a consumer's subscription had reached this node is lost for good (in peer mode the
+        declarations travel on links of their own, and the run's tokens say nothing about them),
+        and the lockstep loop it feeds would stall until the timeout. A consumer that has it
+        already drops the copy: the gate keeps one message per key and tick, and drops ticks it
+        has consumed."""
+        if not self._last_puts:
+            return
+        for key, payload, encoding, seq in self._last_puts:
+            self._publisher(key).put(payload, encoding=encoding, attachment=SEQ.pack(seq))
+        self.stats.resent += 1
+        if RESEND_EVENTS.allows(self.stats.resent):
+            self.emit(
+                "lockstep.resent",
+                f"tick {k}: no {', '.join(missing)} after {RESEND_S:g} s; tick {k - 1}'s outputs put again",
+                level="warning",
+                tick=k,
+                count=self.stats.resent,
+            )
 
     def _fault(self, k: int, missing: list[str]) -> None:
         self.stats.faults += 1

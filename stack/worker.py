@@ -41,7 +41,13 @@ def write_stats(run_dir: Path, runner: NodeRunner) -> None:
     """`<run-dir>/stats/<node>.json`: what a bench or a post-mortem reads without the recording."""
     stats = runner.stats
     received = {keys.relative(runner.robot, k): n for k, n in sorted(stats.received.items())}
-    data = {"steps": stats.steps, "received": received, "rejected": stats.rejected, "faults": stats.faults}
+    data = {
+        "steps": stats.steps,
+        "received": received,
+        "rejected": stats.rejected,
+        "faults": stats.faults,
+        "resent": stats.resent,
+    }
     if runner.loop is not None:
         data["loop_latency"] = runner.loop.summary()
     (run_dir / "stats").mkdir(exist_ok=True)

@@ -170,16 +170,17 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
     assert rogue.sent > 5_000, rogue.sent
     assert secured["trajectory_hash"] == reference["trajectory_hash"]
     plant = json.loads((tmp_path / "secure" / "stats" / "sim.json").read_text())
-    for i in range(7):  # exactly what drive i put: nothing forged got in
-        sent = json.loads((tmp_path / "secure" / "stats" / f"drive.{i}.json").read_text())["steps"]
+    for i in range(7):  # exactly what drive i put (a step each, and any lockstep re-sends): nothing forged got in
+        drive = json.loads((tmp_path / "secure" / "stats" / f"drive.{i}.json").read_text())
+        sent = drive["steps"] + drive["resent"]
         assert plant["received"][f"wheel/{i}/command"] <= sent, (i, sent, plant["received"])
 
     rc, open_run, rogue, out = run_with_rogue(tmp_path / "open", reap, secure=False)
     assert "plain" in rogue.opened  # no auth: anyone connects
     assert rogue.sent > 5_000, rogue.sent
     got = json.loads((tmp_path / "open" / "stats" / "sim.json").read_text())["received"]
-    steps = [json.loads((tmp_path / "open" / "stats" / f"drive.{i}.json").read_text())["steps"] for i in range(7)]
-    forged = sum(got.get(f"wheel/{i}/command", 0) - steps[i] for i in range(7))
+    drives = [json.loads((tmp_path / "open" / "stats" / f"drive.{i}.json").read_text()) for i in range(7)]
+    forged = sum(got.get(f"wheel/{i}/command", 0) - d["steps"] - d["resent"] for i, d in enumerate(drives))
     assert forged > 1000, got  # the plant took the rogue's commands beside the drives' own
     assert rc != 0 or open_run["trajectory_hash"] != reference["trajectory_hash"]
     print(
