@@ -210,8 +210,11 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     kinds = Counter(p.kind for p in payloads)
     refused = sum(not accepted_as(p, types[p.key]) for p in payloads)
     got = {node: Counter(ev.data["rejected"]) for node, ev in stopped.items()}
-    for node in children:
-        assert got[node] == want[node], f"{node}: counted {dict(got[node])}, sent {dict(want[node])}"
+    wrong = {node: (sum(got[node].values()), sum(want[node].values())) for node in children if got[node] != want[node]}
+    assert not wrong, (  # every node's, so that one lagging node is told from a burst that reached no one
+        f"refusals counted / sent per node: {wrong}; caught up {caught_up_s:.1f} s after the burst; "
+        + "; ".join(f"{node}: counted {dict(got[node])}, sent {dict(want[node])}" for node in wrong)
+    )
 
     assert all(math.isfinite(v) and abs(v) <= limit for v in loads), "a torque beyond the motor limit was applied"
     extreme_cmds = [p for p in payloads if p.kind == "extreme" and p.key.endswith("/command")]
