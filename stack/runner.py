@@ -311,7 +311,7 @@ class NodeRunner:
         if RESEND_EVENTS.allows(self.stats.resent):
             self.emit(
                 "lockstep.resent",
-                f"tick {k}: no {', '.join(missing)} after {RESEND_S:g} s; tick {k - 1}'s outputs put again",
+                f"tick {k}: still no {', '.join(missing)}; the last outputs put again",
                 level="warning",
                 tick=k,
                 count=self.stats.resent,
