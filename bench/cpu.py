@@ -6,7 +6,8 @@ went, which is what a faster runtime has to take away. Every process of a run is
 /proc (user + system time) every --every s; the figure is the CPU spent between two samples in
 the run's steady middle (--skip s after its first tick, --skip s before its last), divided by the
 ticks in that stretch at the run's own mean rate. The router: holostep's lives in the launcher,
-the twin's in this process (the sampling thread's own small cost is in that row).
+the twin's in this process (less the sampling thread's own CPU). The twin has no control rate:
+at each rate it is measured again, the same runs.
 Prints one JSON line per control rate.
 """
 
@@ -57,7 +58,9 @@ def snapshot(with_self: bool) -> dict[int, tuple[str, int]]:
     children: dict[int, list[int]] = {}
     for pid, fields in stats.items():
         children.setdefault(int(fields[1]), []).append(pid)
-    out = {me: ("router", round(sum(os.times()[:2]) * TCK))} if with_self else {}
+    # this process's CPU without the sampling thread's own (this call runs on it)
+    own = sum(os.times()[:2]) - time.thread_time()
+    out = {me: ("router", round(own * TCK))} if with_self else {}
     todo = list(children.get(me, []))
     while todo:
         pid = todo.pop()

@@ -67,8 +67,9 @@ def raw_rate(ticks: int, session: str, batch: int) -> float:
 
 
 def raw_run(ticks: int, session: str, batch: int) -> tuple[int, float, float]:
-    """Ticks, and the perf_counter times of the twin plant's first and last tick (this process
-    hosts the twin's router)."""
+    """Ticks, and a window as long as the twin plant's run from its first to its last tick,
+    ending when the plant process exited (a moment after its last tick; this process hosts the
+    twin's router)."""
     import zenoh
 
     router, endpoint = open_router()

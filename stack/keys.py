@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import string
 
 ROOT = "holostep"
 _NUM = re.compile(r"(\d+)")
@@ -46,9 +45,3 @@ NODE_TOKENS = "node"
 EVENTS = "event"
 RUN_START = "run/start"
 TELEMETRY = "telemetry"  # telemetry/{node}: batches of a node's outputs for the recorder
-
-
-def template(pattern: str, index: int) -> tuple[str, tuple[str, ...]]:
-    """Fill {i} once; the other placeholders (e.g. {wheel}) come from each message's fields."""
-    names = tuple(f for _, f, _, _ in string.Formatter().parse(pattern) if f and f != "i")
-    return pattern.replace("{i}", str(index)), names

@@ -17,9 +17,8 @@ from pydantic import BaseModel
 
 from schemas.base import Message
 from schemas.messages import Event
-from stack import keys
 
-Outputs = dict[str, Message | list[Message]]
+Outputs = dict[str, Message]
 EmitEvent = Callable[..., None]
 
 
@@ -124,16 +123,15 @@ def make_event(
     return Event(source=source, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data)
 
 
-def output_keys(node: Node) -> dict[str, tuple[str, tuple[str, ...]]]:
-    return {out.name: keys.template(out.key, node.ctx.index) for out in node.outputs}
+def output_keys(node: Node) -> dict[str, str]:
+    """Each output's relative key, its `{i}` filled with the node's replica index."""
+    return {out.name: out.key.replace("{i}", str(node.ctx.index)) for out in node.outputs}
 
 
-def routed(out_keys: dict[str, tuple[str, tuple[str, ...]]], outputs: Outputs) -> Iterator[tuple[str, Message]]:
-    """(relative key, message) for each message a step returned, its key filled from its fields."""
-    for name, value in outputs.items():
-        pattern, fields = out_keys[name]
-        for msg in value if isinstance(value, list) else [value]:
-            yield (pattern.format(**{f: getattr(msg, f) for f in fields}) if fields else pattern), msg
+def routed(out_keys: dict[str, str], outputs: Outputs) -> Iterator[tuple[str, Message]]:
+    """(relative key, message) for each message a step returned."""
+    for name, msg in outputs.items():
+        yield out_keys[name], msg
 
 
 @dataclass

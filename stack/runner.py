@@ -88,6 +88,7 @@ class NodeRunner:
         self._unflushed_steps = 0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_puts: list[tuple[str, bytes, zenoh.Encoding, int]] = []  # for _resend
+        self._stalls = 0  # lockstep ticks that needed a re-send
         self._events: queue.Queue[Event | None] = queue.Queue()
         self._entities: list[Any] = []
         self._watch_lock = threading.Lock()
@@ -231,7 +232,8 @@ class NodeRunner:
             payload, encoding, seq = self._put(key, msg)
             puts.append((key, payload, encoding, seq))
             self._telemetry.append((rel, seq, time.time(), type(msg), payload))
-        self._last_puts = puts
+        if puts:  # a fault's empty safe outputs leave the last real ones to re-send
+            self._last_puts = puts
         self._unflushed_steps += 1
         if flush or self._unflushed_steps >= self.telemetry_ticks:
             self._flush_telemetry()
@@ -275,6 +277,7 @@ class NodeRunner:
         Every RESEND_S of waiting, the last tick's outputs go out again (see `_resend`)."""
         deadline = time.monotonic() + (self.first_timeout_s if k == 0 else self.timeout_s)
         faulted = False
+        resends = 0
         while True:
             until = time.monotonic() + RESEND_S
             with self.cond:
@@ -294,13 +297,14 @@ class NodeRunner:
                 self._fault(k, missing)
                 faulted = True
             else:
-                self._resend(k, missing)
+                self._resend(k, missing, first=resends == 0)
+                resends += 1
 
-    def _resend(self, k: int, missing: list[str]) -> None:
+    def _resend(self, k: int, missing: list[str], first: bool) -> None:
         """Put the last tick's outputs again, the same bytes and sequence numbers. A put made
-        before a consumer's subscription had reached this node is lost for good (in peer mode the
-        declarations travel on links of their own, and the run's tokens say nothing about them),
-        and the lockstep loop it feeds would stall until the timeout. A consumer that has it
+        before this node had heard of a consumer's subscription is lost for good (a Zenoh
+        publisher sends only to subscribers it knows of, and the run's tokens say nothing about
+        that news), and the lockstep loop it feeds would stall until the timeout. A consumer that has it
         already drops the copy: the gate keeps one message per key and tick, and drops ticks it
         has consumed."""
         if not self._last_puts:
@@ -308,13 +312,16 @@ class NodeRunner:
         for key, payload, encoding, seq in self._last_puts:
             self._publisher(key).put(payload, encoding=encoding, attachment=SEQ.pack(seq))
         self.stats.resent += 1
-        if RESEND_EVENTS.allows(self.stats.resent):
+        if not first:
+            return  # one event per stalled tick: a hang is the timeout's to report
+        self._stalls += 1
+        if RESEND_EVENTS.allows(self._stalls):
             self.emit(
                 "lockstep.resent",
-                f"tick {k}: still no {', '.join(missing)}; the last outputs put again",
+                f"tick {k}: no {', '.join(missing)} after {RESEND_S:g} s; the last outputs put again",
                 level="warning",
                 tick=k,
-                count=self.stats.resent,
+                count=self._stalls,
             )
 
     def _fault(self, k: int, missing: list[str]) -> None:
@@ -378,7 +385,9 @@ class NodeRunner:
             self.node.close()
         finally:
             stats = self.stats
-            self.emit("node.stopped", "", steps=stats.steps, rejected=stats.rejected, faults=stats.faults)
+            self.emit(
+                "node.stopped", "", steps=stats.steps, rejected=stats.rejected, faults=stats.faults, resent=stats.resent
+            )
             self._events.put(None)
             self._event_thread.join(timeout=2.0)
             for entity in reversed(self._entities):

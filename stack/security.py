@@ -27,7 +27,6 @@ import hmac
 import json
 import os
 import secrets
-import string
 from pathlib import Path
 from typing import Any
 
@@ -46,14 +45,8 @@ class SecurityError(Exception):
 
 # ---- declarations -----------------------------------------------------------------------
 def pattern(key: str, index: int) -> str:
-    """A declared key with {i} filled and any other placeholder (filled per message) as one chunk."""
-    filled = key.replace("{i}", str(index))
-    out = []
-    for literal, field, _, _ in string.Formatter().parse(filled):
-        out.append(literal)
-        if field is not None:
-            out.append("*")
-    return "".join(out)
+    """A declared key with {i} filled: what the node subscribes to or puts."""
+    return key.replace("{i}", str(index))
 
 
 def declaration(node: Any) -> dict[str, Any]:

@@ -69,7 +69,9 @@ class Probe:
         now = time.time()
         m = decode(sample.payload.to_bytes(), sample.encoding, WheelStates)
         with self.lock:
-            self.timeline.loads.setdefault(m.tick, {}).update({i: (now, load) for i, load in enumerate(m.load)})
+            row = self.timeline.loads.setdefault(m.tick, {})
+            for i, load in enumerate(m.load):
+                row.setdefault(i, (now, load))  # the first arrival: a lockstep re-send is a copy
 
     def _event(self, sample: zenoh.Sample) -> None:
         m = decode(sample.payload.to_bytes(), sample.encoding, Event)
