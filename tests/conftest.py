@@ -12,17 +12,34 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+# A run whose subject is not liveness gets a longer Zenoh lease than the compose default
+# (0.5 s): on this shared 2-core host a stall of half a second made Zenoh declare live nodes
+# dead in CI (every token of a two-host run at once, each process still running), and the run
+# stopped, safely. Tests of liveness (tests/test_faults.py) set the lease they measure.
+TEST_LEASE_S = 2.0
+
+
+def with_test_lease(args: tuple[str, ...]) -> tuple[str, ...]:
+    """`up FILE ...` and `run FILE ...` with the tests' lease first, so a later --set wins."""
+    if len(args) >= 2 and args[0] in ("up", "run"):
+        return (*args[:2], "--set", f"timeouts.lease_s={TEST_LEASE_S:g}", *args[2:])
+    return args
 
 
 def holostep(*args: str, timeout: float = 600, **kw) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "stack.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, **kw
+        [sys.executable, "-m", "stack.cli", *with_test_lease(args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        **kw,
     )
 
 
 def start_holostep(*args: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "stack.cli", *args],
+        [sys.executable, "-m", "stack.cli", *with_test_lease(args)],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

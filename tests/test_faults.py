@@ -38,7 +38,12 @@ KILL_BOUND_MS = 100.0
 # and the reaction to it has the same budget as the reaction to a kill.
 HANG_BOUND_MS = LEASE_MS + KILL_BOUND_MS
 RERUN = str(Path(ROOT, ".venv/bin/rerun")) if Path(ROOT, ".venv/bin/rerun").exists() else "rerun"
-REALTIME = ["--set", "mode=realtime", "--set", "supervisor.time_limit_s=120"]
+# the lease the bounds are made of, set back over the tests' longer one (tests/conftest.py)
+REALTIME = [
+    *("--set", "mode=realtime"),
+    *("--set", "supervisor.time_limit_s=120"),
+    *("--set", f"timeouts.lease_s={LEASE_MS / 1e3:g}"),
+]
 DRIVING_S = 2.0  # before the kill: the vehicle is moving, some torque is nonzero
 
 ROWS: list[dict] = []

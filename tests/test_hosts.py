@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from stack.security import router_password, router_user
-from tests.conftest import ROOT, holostep, trajectory_hash, wait_for_line
+from tests.conftest import ROOT, holostep, trajectory_hash, wait_for_line, with_test_lease
 
 pytestmark = pytest.mark.slow  # two or three runs each: 14-24 s here
 
@@ -70,7 +70,7 @@ def namespaces() -> Iterator[dict[str, str]]:
 
 def start_in(ns: str, *args: str) -> subprocess.Popen:
     return subprocess.Popen(
-        ["ip", "netns", "exec", ns, sys.executable, "-m", "stack.cli", *args],
+        ["ip", "netns", "exec", ns, sys.executable, "-m", "stack.cli", *with_test_lease(args)],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
