@@ -158,11 +158,16 @@ def _one(j: int, huge: bool, rng: random.Random, keys: dict[str, type[Message]])
         other = rng.choice([t for t in WRONG_TYPES if t is not cls])
         wrong = sample_of(other, rng, wheel)
         data, enc = wrong.model_dump_json().encode(), str(encoding_of(other))
-    elif kind == "nan_inf":
+    elif kind == "nan_inf":  # in a float field, or in one entry of a per-wheel list
         d = msg.model_dump()
-        fields = _float_fields(msg) or list(d)
-        text = json.dumps({**d, rng.choice(fields): "__X__"})
-        data = text.replace('"__X__"', rng.choice(["NaN", "Infinity", "-Infinity", "1e999", "-1e999"])).encode()
+        lists = [f for f, v in d.items() if isinstance(v, list) and v and all(isinstance(x, float) for x in v)]
+        field = rng.choice(_float_fields(msg) + lists or list(d))
+        if field in lists:
+            d[field][rng.randrange(len(d[field]))] = "__X__"
+        else:
+            d[field] = "__X__"
+        bad = rng.choice(["NaN", "Infinity", "-Infinity", "1e999", "-1e999"])
+        data = json.dumps(d).replace('"__X__"', bad).encode()
     elif kind == "big_int":
         d = msg.model_dump()
         if "tick" in d:
