@@ -6,6 +6,11 @@ must be counted). No node may crash; every refusal is counted per key in the nod
 `node.stopped` events; no applied torque is ever non-finite or beyond the motor limit, and
 each clamp is logged by the plant.
 
+A node tells its refusals per key in full up to 100, then every 100th, so a count between
+two told ones is silent. The burst is padded per key until every node's count on it is one
+it tells: hearing that count proves the node has been through the whole burst, however
+slow the host, and the run is stopped only then (never after a quiet spell).
+
 A burst's absurd command is applied only if it is the newest for its wheel when the plant
 samples, and the wheel's own drive answers every state: whether any of them wins that race is
 timing. So after the burst the test holds absurd commands on every wheel, far faster than the
@@ -17,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import random
 import signal
 import threading
 import time
@@ -25,14 +31,22 @@ from collections import Counter
 import pytest
 import zenoh
 
-from schemas.codec import SchemaError, decode, encode
+from schemas.codec import SchemaError, decode, encode, encoding_of
 from schemas.messages import Event, RunInfo, TelemetryBatch, WheelCommand, WheelStates
 from services.recorder.service import Recorder
 from services.vehicle import load_vehicle
 from stack.runner import REJECT_EVENTS
 from stack.session import open_client
 from tests.conftest import ROOT, alive, pids, start_holostep, wait_for_line
-from tests.fuzz import accepted_as, accepted_by_recorder, generate, keys_of_default_set
+from tests.fuzz import (
+    WRONG_TYPES,
+    Payload,
+    accepted_as,
+    accepted_by_recorder,
+    generate,
+    keys_of_default_set,
+    sample_of,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -40,8 +54,7 @@ COUNT = 10_000
 RECORDER_WATCH = set(Recorder.watch)
 ROBOT = "step125"
 NS = f"holostep/{ROBOT}"
-QUIET_S = 1.5
-CATCH_UP_S = 90.0
+CATCH_UP_S = 180.0
 # Liveness is test_faults' subject, not this one's: beside two CPU hogs, 1 run in 8 of the burst's
 # 1-10 MB payloads starved a node past the default 0.5 s lease, and the run stopped, safely.
 LEASE_S = 5.0
@@ -82,12 +95,6 @@ def expected_refusals(payloads, types, children) -> dict[str, Counter]:
     return {node: +c for node, c in want.items()}
 
 
-def told(n: int) -> int:
-    """The last refusal count a node's events tell after n refusals on one key (runner.REJECT_EVENTS)."""
-    budget = REJECT_EVENTS
-    return max(k for k in range(1, n + 1) if budget.allows(k)) if n else 0
-
-
 def recorder_refuses(p) -> int:
     """What the recorder counts for a payload: it hears the keys it watches, taking any type the
     encoding names, and telemetry batches, which must be batches."""
@@ -96,6 +103,34 @@ def recorder_refuses(p) -> int:
     if p.key in RECORDER_WATCH or p.key.startswith("event/"):
         return (not accepted_by_recorder(p)) + (p.key == "run/start" and not accepted_as(p, RunInfo))
     return 0
+
+
+def padded(payloads: list[Payload], types: dict, children) -> list[Payload]:
+    """The burst with invalid payloads added per key so that every node's refusal count on every
+    key is a told one. Two pads: junk bytes, refused by every subscriber, and a valid message of
+    another type, refused by the typed subscribers and taken by the recorder (it records any type),
+    so that two counts on one key can be set apart; the fewest of both that do it."""
+    rng = random.Random(2)
+    want = expected_refusals(payloads, types, children)
+    out = list(payloads)
+    for rel, cls in types.items():
+        other = next(t for t in WRONG_TYPES if t is not cls)
+        junk = Payload(rel, "pad", rng.randbytes(16), "application/octet-stream")
+        wrong = Payload(rel, "pad", sample_of(other, rng).model_dump_json().encode(), str(encoding_of(other)))
+        key = f"{NS}/{rel}"
+        dj, dw = (expected_refusals([pad], types, children) for pad in (junk, wrong))
+        counts = [(want[n][key], dj[n][key], dw[n][key]) for n in children if dj[n][key] or dw[n][key]]
+        a, b = min(
+            (
+                (a, b)
+                for a in range(200)
+                for b in range(200)
+                if all(REJECT_EVENTS.allows(n + a * j + b * w) for n, j, w in counts)
+            ),
+            key=sum,
+        )
+        out += [junk] * a + [wrong] * b
+    return out
 
 
 def hold_absurd_commands(pubs: dict, clamped: list[Event]) -> int:
@@ -114,7 +149,6 @@ def hold_absurd_commands(pubs: dict, clamped: list[Event]) -> int:
 
 def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_motor(tmp_path, reap):
     limit = load_vehicle(ROOT / "compose/vehicles/default.yaml").motor.torque_limit
-    payloads = generate(COUNT)
     types = keys_of_default_set()
     proc = start_holostep(
         "up", "compose/step125.yaml", "--set", "mode=realtime", "--set", "supervisor.time_limit_s=300",
@@ -129,13 +163,13 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     pump = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
     pump.start()
     children = pids(tmp_path)
+    payloads = padded(generate(COUNT), types, children)
     endpoints = json.loads((tmp_path / "router.json").read_text())["endpoints"]
     session = open_client(endpoints)
     stopped: dict[str, Event] = {}
     crashed: list[Event] = []
     clamped: list[Event] = []
     loads: list[float] = []
-    heard = [time.monotonic()]  # the last refusal event any node sent
     last_count: dict[tuple[str, str], int] = {}  # (node, key): the highest refusal count its events told
     want = expected_refusals(payloads, types, children)
 
@@ -148,7 +182,6 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
         elif ev.kind == "node.crashed":
             crashed.append(ev)
         elif ev.kind == "input.rejected":
-            heard[0] = time.monotonic()
             where = (ev.source, ev.data["key"])
             last_count[where] = max(last_count.get(where, 0), ev.data["count"])
         elif ev.kind == "command.clamped":
@@ -177,14 +210,11 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
         sent_s = time.monotonic() - started
 
         # The recorder works through the burst seconds after it was sent, behind every node's events
-        # about it. Each node tells every refusal up to 100 per key, then every 100th: wait until every
-        # node has told the last count it will tell for every key, then until the silent rest is done.
+        # about it; the padding makes every node's final count per key one that it tells.
         def told_all() -> bool:
-            return all(last_count.get((node, key), 0) >= told(n) for node, c in want.items() for key, n in c.items())
+            return all(last_count.get((node, key), 0) >= n for node, c in want.items() for key, n in c.items())
 
         while not told_all() and time.monotonic() - started < CATCH_UP_S:
-            time.sleep(0.1)
-        while time.monotonic() - heard[0] < QUIET_S and time.monotonic() - started < CATCH_UP_S:
             time.sleep(0.1)
         caught_up_s = time.monotonic() - started
         held_puts = hold_absurd_commands(pubs, clamped)
@@ -223,7 +253,8 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     assert all(abs(ev.data["applied"]) in (0.0, limit) for ev in clamped)
     total = {node: sum(c.values()) for node, c in got.items()}
     print(
-        f"\nfuzz: {COUNT} payloads sent in {sent_s:.1f} s, every node through them {caught_up_s:.1f} s after; "
+        f"\nfuzz: {len(payloads)} payloads ({COUNT} and the padding) sent in {sent_s:.1f} s, "
+        f"every node through them {caught_up_s:.1f} s after; "
         f"over {len(types)} keys, {refused} invalid for their key's type; "
         f"by class {dict(kinds)}\nrefusals counted per node {total}\n"
         f"plant clamps logged: {len(clamped)} (last count {clamped[-1].data['count']}; "
