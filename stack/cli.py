@@ -92,6 +92,37 @@ def cmd_schemas_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment_drawbar(args: argparse.Namespace) -> int:
+    import json
+
+    from services.sim.quiet import banner_to_stderr
+    from services.vehicle import VehicleFileError, load_vehicle
+
+    with banner_to_stderr():
+        from services.experiment.drawbar import experiment
+
+    try:
+        vehicle = load_vehicle(args.vehicle)
+    except VehicleFileError as exc:
+        print(f"holostep: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    result = experiment(vehicle, Path(args.plot) if args.plot else None)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    for name, label in (("curve", "floor"), ("face_curve", "face")):
+        print(f"{label}: slip  model  measured")
+        for p in result[name]:
+            print(f"  {p['slip']:5.2f}  {p['mu_model']:.3f}  {p['mu_measured']:.3f}")
+        checks = result[f"{label}_checks"]
+        print(
+            f"  largest error {100 * checks['max_rel_error']:.1f} %, mu(2 %) / peak {checks['mu_2pct_over_peak']:.2f}"
+        )
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
+
+
 def cmd_experiment_paper(args: argparse.Namespace) -> int:
     import json
 
@@ -275,6 +306,11 @@ def parser() -> argparse.ArgumentParser:
     paper.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel in-process runs")
     paper.add_argument("--compose", default="compose/paper.yaml", help="the base process set (the calibrated vehicle)")
     paper.set_defaults(func=cmd_experiment_paper)
+    drawbar = esub.add_parser("drawbar", help="the contact model checked in pybullet: traction against imposed slip")
+    drawbar.add_argument("--vehicle", default="compose/vehicles/default.yaml", help="vehicle file (wheel, friction)")
+    drawbar.add_argument("--json", action="store_true", help="one JSON object: curve, face_curve and the checks")
+    drawbar.add_argument("--plot", metavar="PNG", help="write the curves, model beside measurement")
+    drawbar.set_defaults(func=cmd_experiment_drawbar)
 
     insp = sub.add_parser("inspect", help="summarise a recording (.rrd): slip, c, gaps, faults, hash")
     insp.add_argument("file", help="a run's recording.rrd")

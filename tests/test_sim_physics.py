@@ -115,7 +115,8 @@ def test_every_wheel_carries_load_on_flat_floor(vehicle, speed):
 
 
 def penetration(scene: Scene, r: float, x: float, z: float) -> float:
-    """How deep a wheel of radius r centred at (x, z) is in the floor or the step (xz section)."""
+    """How deep a wheel of radius r centred at (x, z) is in the floor or the step (xz section, the
+    step's top edge rounded as services.sim.world builds it)."""
     sign = scene.sign
     near, far = sign * scene.step_distance, sign * (scene.step_distance + 3.0)
     x0, x1 = min(near, far), max(near, far)
@@ -123,6 +124,9 @@ def penetration(scene: Scene, r: float, x: float, z: float) -> float:
     dz = max(z - scene.step_height, 0.0)
     inside = dx == 0.0 and z < scene.step_height
     to_box = -min(x - x0, x1 - x, scene.step_height - z) if inside else math.hypot(dx, dz)
+    xc, zc = near + sign * scene.edge_radius, scene.step_height - scene.edge_radius  # the rounded edge's axis
+    if sign * (x - xc) < 0 and z > zc:  # beside the round: its distance, not the sharp corner's
+        to_box = math.hypot(x - xc, z - zc) - scene.edge_radius
     return max(r - z, r - to_box)
 
 

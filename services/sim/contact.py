@@ -2,49 +2,59 @@
 
 Bullet's Coulomb contact has static = kinetic friction, so a spinning wheel would keep all its
 traction and no traction controller could ever show a gain. The sim therefore sets each wheel's
-friction coefficient every physics step from that wheel's current slip.
+friction limit every physics step from that wheel's current slip (docs/vehicle.md, Contact model).
 
-The curve is the friction *limit* at a given slip, not a force-slip curve: Bullet's contact sticks
-below its limit, which plays the part of the tyre's elastic low-slip region. So the limit starts at
-the sliding value (a locked or parked wheel still has sliding grip), rises smoothly to the peak at
-`peak_slip` and falls smoothly back to the sliding value at full slip:
+The curve is the *adhesion limit* at a slip ratio: the most traction per unit normal load the
+contact can pass at that slip. Up to `peak_slip` the contact is in the stick region (Bullet's rigid
+contact holds any force below its limit, which stands for the tyre's elastic low-slip branch), so
+the limit is the peak: a rolling or stalled wheel has the most grip, never the sliding value. Past
+the peak the contact slides and the limit falls along Burckhardt's curve for dry concrete
+(Burckhardt 1993; Kiencke and Nielsen, Automotive Control Systems, 2005, table 7.1),
 
-    mu(s) = sliding + (peak - sliding) * b(|s|)
-    b(x) = sin^2(pi/2 * x / peak_slip)                 for x <= peak_slip
-    b(x) = cos^2(pi/2 * (x - peak_slip) / (1 - peak_slip))   for peak_slip < x < 1
-    b(x) = 0                                           for x >= 1
+    B(s) = c1 (1 - exp(-c2 s)) - c3 s,     c1 = 1.1973, c2 = 25.168, c3 = 0.5373,
 
-b is C1 (zero slope at 0, at the peak and at 1), so the per-step coefficient has no kinks for the
-solver to chatter on. A wheel driven past the peak slides into the falling branch and keeps
-spinning up, which is the runaway the paper's estimator is there to catch.
+mapped so that its peak lands on (peak_slip, peak_mu) and its value at full slip on (1, sliding_mu):
+the shape is the literature's, the vehicle file sets the rubber's peak and sliding values. B has
+zero slope at its peak, so the limit is C1 there and the solver sees no kink.
 """
 
 from __future__ import annotations
 
 import math
 
-SLIP_EPSILON = 0.01  # m/s: rim speeds below this give slip 0 (eq. (6) is 0/0 at standstill)
+# Burckhardt's dry-concrete coefficients and where its peak lies (dB/ds = 0).
+C1, C2, C3 = 1.1973, 25.168, 0.5373
+S_B = math.log(C1 * C2 / C3) / C2
+
+
+def burckhardt(s: float) -> float:
+    """Burckhardt's friction-slip curve for dry concrete, as published."""
+    return C1 * (1.0 - math.exp(-C2 * s)) - C3 * s
+
+
+B_PEAK, B_FULL = burckhardt(S_B), burckhardt(1.0)
+# m/s: below this rim speed eq. (6)'s denominator is held here, so a creeping or stalled rim reads a
+# small slip instead of 0/0 or 100 % (0.01 m/s of creep against a standing ground reads 0.2).
+SLIP_SPEED_FLOOR = 0.05
 
 
 def friction_coefficient(slip: float, peak_mu: float, sliding_mu: float, peak_slip: float) -> float:
-    """Friction limit at slip ratio `slip` (sign ignored: driving and braking grip alike)."""
+    """Adhesion limit at slip ratio `slip` (sign ignored: driving and braking grip alike)."""
     x = abs(slip)
     if x <= peak_slip:
-        b = math.sin(0.5 * math.pi * x / peak_slip) ** 2
-    elif x < 1.0:
-        b = math.cos(0.5 * math.pi * (x - peak_slip) / (1.0 - peak_slip)) ** 2
-    else:
-        b = 0.0
-    return sliding_mu + (peak_mu - sliding_mu) * b
+        return peak_mu
+    if x >= 1.0:
+        return sliding_mu
+    u = S_B + (x - peak_slip) * (1.0 - S_B) / (1.0 - peak_slip)
+    return sliding_mu + (peak_mu - sliding_mu) * (burckhardt(u) - B_FULL) / (B_PEAK - B_FULL)
 
 
 def slip_ratio(rim_speed: float, ground_speed: float) -> float:
-    """The paper's eq. (6), S = (r w - v) / (r w), guarded and clipped to [-1, 1].
+    """The paper's eq. (6), S = (r w - v) / (r w), regularised at low speed and clipped to [-1, 1].
 
-    Below SLIP_EPSILON of rim speed the ratio is undefined (0/0 at rest) and noisy; it is defined
-    as 0 there, which the friction curve maps to sliding grip, right for a locked, skidding wheel.
-    Clipping to [-1, 1] keeps a wheel pushed faster than it turns (S -> -inf) on the same scale.
+    The denominator is at least SLIP_SPEED_FLOOR (keeping the rim speed's sign), so S is defined at
+    rest (0) and a slowly creeping rim is not "100 %". Clipping keeps a wheel pushed faster than it
+    turns (S -> -inf) on the same scale.
     """
-    if abs(rim_speed) < SLIP_EPSILON:
-        return 0.0
-    return max(-1.0, min(1.0, (rim_speed - ground_speed) / rim_speed))
+    denom = math.copysign(max(abs(rim_speed), SLIP_SPEED_FLOOR), rim_speed if rim_speed else 1.0)
+    return max(-1.0, min(1.0, (rim_speed - ground_speed) / denom))

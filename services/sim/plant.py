@@ -18,10 +18,10 @@ from collections.abc import Sequence
 import pybullet as pb
 
 from services.plant import BodySample, PlantSample, WheelSample
-from services.sim.contact import friction_coefficient, slip_ratio
 from services.sim.multibody import VehicleBody, build_vehicle
 from services.sim.scene import Scene
-from services.sim.world import build_scene
+from services.sim.wheel_contact import probe, set_friction
+from services.sim.world import build_scene, configure_engine
 from services.vehicle import Vehicle
 
 # 200 Hz: the wheel PI loop's crossover sits near 10-25 Hz, so 8-20 samples per period; a lockstep
@@ -39,14 +39,6 @@ def motor_torque(vehicle: Vehicle, command: float, omega: float) -> float:
         avail = m.torque_limit * max(0.0, 1.0 - abs(omega) / m.no_load_speed)
         tau = math.copysign(min(abs(tau), avail), tau)
     return tau
-
-
-def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _dot(a: Sequence[float], b: Sequence[float]) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 class SimPlant:
@@ -73,6 +65,7 @@ class SimPlant:
         self._active = False
         self._tick = 0
         self._n = len(vehicle.wheels)
+        self._radii = [w.radius for w in vehicle.wheels]
         self._applied = [0.0] * self._n  # mean applied torque over the last control period
         self._slip = [0.0] * self._n
         self._normal = [0.0] * self._n
@@ -86,9 +79,7 @@ class SimPlant:
             self.deactivate()
         c = pb.connect(pb.DIRECT)
         self._client = c
-        pb.setGravity(0.0, 0.0, -9.81, physicsClientId=c)
-        pb.setTimeStep(1.0 / self.physics_hz, physicsClientId=c)
-        pb.setPhysicsEngineParameter(enableConeFriction=0, deterministicOverlappingPairs=1, physicsClientId=c)
+        configure_engine(c, self.physics_hz)
         build_scene(self.scene, c)
         dx, dy, yaw = self.scene.start_offset(self.seed)
         z = self.vehicle.body.start_height + 0.002
@@ -178,17 +169,9 @@ class SimPlant:
         wheel torques applied."""
         c, vb, veh = self._client, self._vb, self.vehicle
         assert c is not None and vb is not None
-        self._update_contacts()
-        fr = veh.friction
+        self._normal, self._slip = probe(c, vb.body_id, vb.wheel_joints, self._radii)
         for i, j in enumerate(vb.wheel_joints):
-            mu = friction_coefficient(self._slip[i], fr.peak_mu, fr.sliding_mu, fr.peak_slip)
-            pb.changeDynamics(
-                vb.body_id,
-                j,
-                lateralFriction=mu,
-                anisotropicFriction=[1.0, 1.0, fr.axle_mu / mu],
-                physicsClientId=c,
-            )
+            set_friction(c, vb.body_id, j, self._slip[i], veh.friction)
         idx = vb.wheel_joints + vb.link_joints + vb.roll_joints + vb.mount_joints
         joints = pb.getJointStates(vb.body_id, idx, physicsClientId=c)
         applied = [motor_torque(veh, cmd[i], joints[i][1]) for i in range(self._n)]
@@ -208,35 +191,3 @@ class SimPlant:
         pb.setJointMotorControlArray(vb.body_id, idx, pb.TORQUE_CONTROL, forces=forces, physicsClientId=c)
         pb.stepSimulation(physicsClientId=c)
         return applied
-
-    def _update_contacts(self) -> None:
-        """Normal force and slip per wheel from the last step's contacts.
-
-        The slip uses the wheel centre's speed along the rolling tangent of the wheel's strongest
-        contact (axle x contact normal): on the floor that is the horizontal drive direction, on
-        the step face it is vertical, so a wheel climbing the face is not counted as spinning.
-        """
-        c, vb = self._client, self._vb
-        assert c is not None and vb is not None
-        normal = [0.0] * self._n
-        best: list[tuple[float, tuple[float, float, float]] | None] = [None] * self._n
-        wheel_of = {j: i for i, j in enumerate(vb.wheel_joints)}
-        for cp in pb.getContactPoints(bodyA=vb.body_id, physicsClientId=c):
-            i = wheel_of.get(cp[3])
-            if i is None:
-                continue
-            normal[i] += cp[9]
-            if best[i] is None or cp[9] > best[i][0]:
-                best[i] = (cp[9], cp[7])
-        states = pb.getLinkStates(vb.body_id, vb.wheel_joints, computeLinkVelocity=1, physicsClientId=c)
-        omegas = pb.getJointStates(vb.body_id, vb.wheel_joints, physicsClientId=c)
-        for i, w in enumerate(self.vehicle.wheels):
-            orn, vel = states[i][1], states[i][6]
-            m = pb.getMatrixFromQuaternion(orn)
-            axle = (m[2], m[5], m[8])
-            n = best[i][1] if best[i] is not None else (0.0, 0.0, 1.0)
-            t = _cross(axle, n)
-            norm = math.sqrt(_dot(t, t))
-            v = _dot(vel, t) / norm if norm > 1e-9 else 0.0
-            self._slip[i] = slip_ratio(w.radius * omegas[i][1], v)
-        self._normal = normal

@@ -34,7 +34,9 @@ class Scene(BaseModel):
     step_distance: Annotated[float, Field(gt=0)] = 0.6  # m, body origin at start -> step face
     direction: Literal["forward", "backward"] = "forward"
     floor_friction: Annotated[float, Field(gt=0)] = 1.0  # multiplies the wheel's curve value
-    step_friction: Annotated[float, Field(gt=0)] = 1.0
+    step_friction: Annotated[float, Field(gt=0)] = 1.0  # the face and the top
+    edge_friction: Annotated[float, Field(gt=0)] = 1.0  # the rounded edge between them
+    edge_radius: Annotated[float, Field(ge=0, le=0.05)] = 0.005  # m: a cast concrete step's arris
     start: StartPerturbation = StartPerturbation()
 
     def start_offset(self, seed: int | None = None) -> tuple[float, float, float]:
