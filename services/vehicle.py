@@ -81,7 +81,8 @@ class Link(_Model):
     length: Positive  # m, pivot -> tip
     spring_rate: NonNegative  # N m/rad
     spring_preload: float  # N m at angle 0
-    damping: NonNegative  # N m s/rad
+    damping: NonNegative  # N m s/rad: the linkage's damper
+    friction: NonNegative = 0.0  # N m: the pivot bearing's Coulomb torque (services.sim.plant.bearing_torque)
     limits: tuple[float, float]  # rad, lower, upper
     mass: Positive  # kg
     inertia: tuple[Positive, Positive, Positive]  # kg m^2 about the link's centre (mid-arm)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from services.experiment.ringing import ring_down_s
 from services.plant import PlantSample
 from services.sim.plant import SimPlant
 from services.sim.scene import Scene, StartPerturbation
@@ -194,3 +195,38 @@ def test_two_plants_in_one_process_do_not_interfere(vehicle):
     a.deactivate()
     b.deactivate()
     assert moved.body.pose[0] > 0.05 and after == before
+
+
+def ring_downs(vehicle: Vehicle, height: float = STEP) -> dict[str, float]:
+    """Per group, the pitch-rate ring-down after it climbs (services.experiment.ringing), up to the
+    moment the next group meets the face; groups with under 1 s before that are left out."""
+    scene = Scene(kind="step", step_height=height, step_distance=0.6)
+    plant = started(vehicle, scene)
+    names = plant.link_names
+    samples = drive(plant, (0.25, 0.0, 0.0), 9.0)
+    plant.deactivate()
+    r = vehicle.wheels[0].radius
+    t, pitch = [s.t for s in samples], [s.body.pitch for s in samples]
+    meets, up = {}, {}
+    for g in ("front", "middle", "rear"):
+        ks = [names.index(w.name) for w in vehicle.wheels if w.group.value == g]
+        meets[g] = next(s.t for s in samples if max(s.body.link_poses[k][0] for k in ks) > 0.6 - r - 0.002)
+        up[g] = next(s.t for s in samples if min(s.body.link_poses[k][2] for k in ks) > height + r - 0.003)
+    # the next group's wheels meet the face a few ticks after they come within 2 mm of it
+    until = {"front": meets["middle"] - 0.05, "middle": meets["rear"] - 0.05, "rear": t[-1]}
+    return {g: ring_down_s(t, pitch, up[g], until[g]) for g in up if until[g] - up[g] >= 0.9}
+
+
+@pytest.mark.parametrize("name", ["default.yaml", "paper-calibrated.yaml"])
+def test_the_body_stops_swinging_within_a_second_of_each_group_climbing(name):
+    rings = ring_downs(load_vehicle(DEFAULT.parent / name))
+    assert set(rings) >= {"front", "rear"}, rings
+    assert all(s <= 1.0 for s in rings.values()), rings
+
+
+def test_the_old_light_damper_rings_longer(vehicle):
+    """The control: the measure fails a linkage damped at 1 N m s/rad without bearing friction."""
+    light = vehicle.model_copy(
+        update={"links": [lk.model_copy(update={"damping": 1.0, "friction": 0.0}) for lk in vehicle.links]}
+    )
+    assert max(ring_downs(light).values()) > 1.0

@@ -23,7 +23,8 @@ links:
     length: 0.34
     spring_rate: 65.0            # N m/rad: calibrated (docs/vehicle.md, Calibration); > m g h of the body (22 N m/rad)
     spring_preload: 16.0         # N m at angle 0: 47 N at the 0.34 m tip
-    damping: 1.0                 # N m s/rad
+    damping: 5.0                 # N m s/rad: a rotary damper, zeta ~0.6 on the arm (docs/vehicle.md, Links)
+    friction: 0.15               # N m: plain bronze bushing, mu 0.1 on a 20 mm pin at ~150 N
     limits: [-0.6, 0.6]          # rad: +-34 deg, a 125 mm step needs +-22 deg
     mass: 1.0
     inertia: [0.001, 0.010, 0.010]  # 1 kg over 0.34 m
@@ -35,7 +36,8 @@ links:
     length: 0.34
     spring_rate: 65.0
     spring_preload: 16.0
-    damping: 1.0
+    damping: 5.0
+    friction: 0.15
     limits: [-0.6, 0.6]
     mass: 1.0
     inertia: [0.001, 0.010, 0.010]  # 1 kg over 0.34 m

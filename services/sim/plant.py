@@ -5,7 +5,7 @@ determinism test, batch experiments) without sharing state. Everything the physi
 a function of (vehicle, scene, rates, seed) and the torque sequence, so reruns are bit-identical.
 
 Per physics substep the plant re-applies what Bullet would otherwise not model:
-the motor's torque-speed line, the passive links' springs and dampers, the roll joints' damping,
+the motor's torque-speed line, the passive links' springs, dampers and bearing friction, the roll joints' damping,
 the sprung wheel mounts' springs and dampers, and each wheel's slip-dependent friction
 coefficient (see services.sim.contact).
 """
@@ -28,6 +28,15 @@ from services.vehicle import Vehicle
 # tick over Zenoh with 7 drive agents and the estimator fits in 5 ms on two cores, 1 ms would not.
 DEFAULT_CONTROL_HZ = 200
 SETTLE_S = 0.5  # s of settling with zero torque before t = 0, so every run starts at rest on its wheels
+
+
+# rad/s: a bearing's Coulomb friction is a tanh of this width, so a resting joint has no chatter
+BEARING_SMOOTHING = 0.05
+
+
+def bearing_torque(friction: float, rate: float) -> float:
+    """Coulomb friction of a pivot bearing, regularised at rest."""
+    return -friction * math.tanh(rate / BEARING_SMOOTHING)
 
 
 def motor_torque(vehicle: Vehicle, command: float, omega: float) -> float:
@@ -178,7 +187,7 @@ class SimPlant:
         forces = list(applied)
         for k, lk in enumerate(veh.links):
             q, dq = joints[self._n + k][0], joints[self._n + k][1]
-            forces.append(-(lk.spring_preload + lk.spring_rate * q) - lk.damping * dq)
+            forces.append(-(lk.spring_preload + lk.spring_rate * q) - lk.damping * dq + bearing_torque(lk.friction, dq))
         rolls = [lk.roll for lk in veh.links if lk.roll is not None]
         base = self._n + len(veh.links)
         for k, ro in enumerate(rolls):
