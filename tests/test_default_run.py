@@ -51,6 +51,10 @@ def test_step125_climbs_distributed_equals_inprocess_and_the_recording_agrees(tm
     assert read["gaps"] == 0 and read["ticks"] == summary["ticks"]
     for a, b in zip(read["wheels"], summary["wheels"], strict=True):
         assert abs(a["peak_slip"] - b["peak_slip"]) < 1e-6 and abs(a["mean_slip"] - b["mean_slip"]) < 1e-6
+    for v in ("contact", "body"):  # the filtered figures, recomputed from the recorded series
+        for key in ("peak_contact", "mean_abs"):
+            assert read["slip"][v][key] == pytest.approx(summary["slip"][v][key], abs=1e-9), (v, key)
+        assert set(read["slip"][v]["per_group"]) == {"front", "middle", "rear"}
 
 
 def test_same_seed_twice_is_bit_identical(tmp_path):

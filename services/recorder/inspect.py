@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from services.recorder.slip_metrics import WheelInfo
 from services.recorder.summary import RunSummary, render
 
 _WHEEL = re.compile(r"^/wheels/(\d+)/(\w+)$")
@@ -76,17 +77,26 @@ def read(path: Path) -> Recording:
 
 def summarise(rec: Recording) -> dict[str, Any]:
     stored = json.loads(rec.texts["/summary"][-1]) if rec.texts.get("/summary") else {}
-    names = [w["name"] for w in stored.get("wheels", [])]
+    stored_wheels = stored.get("wheels", [])
+    names = [w["name"] for w in stored_wheels]
     n = len(names) or 1 + max((int(m.group(1)) for e in rec.series if (m := _WHEEL.match(e))), default=-1)
-    summary = RunSummary(n, names)
+    info = None
+    if stored_wheels and all("forward_ratio" in w for w in stored_wheels):
+        info = [WheelInfo(w["name"], w["group"], w["radius"], w["forward_ratio"]) for w in stored_wheels]
+    summary = RunSummary(n, names, wheel_info=info, peak_grip_slip=stored.get("peak_grip_slip"))
     for i in range(n):
         angle, omega, load = (rec.scalar(f"/wheels/{i}/{k}") for k in ("angle", "omega", "load"))
         for tick in sorted(angle):
             summary.wheel_state(tick, i, angle[tick][1], omega[tick][1], load[tick][1])
     slips = [rec.scalar(f"/wheels/{i}/slip") for i in range(n)]
+    normals = [rec.scalar(f"/wheels/{i}/normal_force") for i in range(n)]
+    vx = rec.scalar("/body/vx")
     for tick, (t, _) in sorted(rec.scalar("/body/pitch").items()):  # one row per body state
         row = [s[tick][1] for s in slips if tick in s]
-        summary.body(tick, t, row if len(row) == n else None)
+        forces = [f[tick][1] for f in normals if tick in f]
+        summary.body(
+            tick, t, row if len(row) == n else None, forces if len(forces) == n else None, vx.get(tick, (0, None))[1]
+        )
     for tick, (_, c) in sorted(rec.scalar("/estimator/c").items()):
         summary.estimate(tick, c)
     for level, text in rec.events:

@@ -27,6 +27,7 @@ from schemas.messages import (
     WheelStates,
 )
 from services.recorder.rrd import RrdWriter
+from services.recorder.slip_metrics import wheel_infos
 from services.recorder.summary import RunSummary, dumps, render
 from services.vehicle import load_vehicle
 from stack import keys
@@ -51,7 +52,7 @@ class Recorder(Node):
         vehicle = load_vehicle(ctx.compose.vehicle)
         self.n = len(vehicle.wheels)
         self.dt = 1.0 / ctx.compose.rates.control_hz
-        self.summary = RunSummary(self.n, [w.name for w in vehicle.wheels])
+        self.summary = RunSummary(self.n, wheel_info=wheel_infos(vehicle), peak_grip_slip=vehicle.friction.peak_slip)
         self.writer = RrdWriter(ctx.run_dir / ctx.settings.file, ctx.run_dir.name, vehicle, ctx.compose.scene)
         self.link_names: list[str] | None = None
         self.counts: dict[str, int] = {}
@@ -106,7 +107,8 @@ class Recorder(Node):
             self.writer.scalar(f"estimator/slipping/{i}", m.tick, t, float(flagged))
 
     def _body(self, key: str, m: BodyState) -> None:
-        self.summary.body(m.tick, m.t, m.slip_ratio)
+        vx = heading_twist(m.pose, m.twist)[0] if m.pose is not None and m.twist is not None else None
+        self.summary.body(m.tick, m.t, m.slip_ratio, m.contact_forces, vx)
         w = self.writer
         if m.link_names is not None and self.link_names is None:
             self.link_names = m.link_names

@@ -12,6 +12,8 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from services.recorder.slip_metrics import WheelInfo, slip_figures
+
 
 def wheel_line(tick: int, angle: float, omega: float, load: float) -> bytes:
     return f"{tick}:{angle!r}:{omega!r}:{load!r};".encode()
@@ -28,8 +30,12 @@ class RunSummary:
 
     n_wheels: int
     wheel_names: list[str] = field(default_factory=list)
+    wheel_info: list[WheelInfo] | None = None  # for the filtered slip figures; None: unfiltered only
+    peak_grip_slip: float | None = None
     wheel_rows: list[dict[int, bytes]] = field(default_factory=list)
+    omega_rows: list[dict[int, float]] = field(default_factory=list)
     body_rows: dict[int, tuple[float, list[float] | None]] = field(default_factory=dict)
+    contact_rows: dict[int, tuple[list[float], float]] = field(default_factory=dict)  # normal forces, body vx
     c_rows: dict[int, float] = field(default_factory=dict)
     finished: dict[str, Any] | None = None
     finished_tick: int | None = None
@@ -37,16 +43,29 @@ class RunSummary:
 
     def __post_init__(self) -> None:
         self.wheel_rows = [{} for _ in range(self.n_wheels)]
+        self.omega_rows = [{} for _ in range(self.n_wheels)]
+        if self.wheel_info is not None:
+            self.wheel_names = [w.name for w in self.wheel_info]
         if not self.wheel_names:
             self.wheel_names = [str(i) for i in range(self.n_wheels)]
 
     def wheel_state(self, tick: int, wheel: int, angle: float, omega: float, load: float) -> None:
         if 0 <= wheel < self.n_wheels:
             self.wheel_rows[wheel][tick] = wheel_line(tick, angle, omega, load)
+            self.omega_rows[wheel][tick] = omega
 
-    def body(self, tick: int, t: float, slip_ratio: list[float] | None) -> None:
+    def body(
+        self,
+        tick: int,
+        t: float,
+        slip_ratio: list[float] | None,
+        contact_forces: list[float] | None = None,
+        vx: float | None = None,
+    ) -> None:
         """A plant tick; slip only where there is ground truth (a sim; hardware has none)."""
         self.body_rows[tick] = (t, list(slip_ratio) if slip_ratio is not None else None)
+        if contact_forces is not None and vx is not None and len(contact_forces) == self.n_wheels:
+            self.contact_rows[tick] = (list(contact_forces), vx)
 
     def estimate(self, tick: int, c: float) -> None:
         self.c_rows[tick] = c
@@ -68,6 +87,12 @@ class RunSummary:
         peaks = [max((row[i] for row in slips), default=None) for i in range(self.n_wheels)]
         means = [sum(row[i] for row in slips) / len(slips) if slips else None for i in range(self.n_wheels)]
         cs = [self.c_rows[t] for t in sorted(self.c_rows) if self._kept(t)]
+        wheels = [
+            {"name": name, "peak_slip": peaks[i], "mean_slip": means[i]} for i, name in enumerate(self.wheel_names)
+        ]
+        if self.wheel_info is not None:
+            for row, info in zip(wheels, self.wheel_info, strict=True):
+                row.update(group=info.group, radius=info.radius, forward_ratio=info.forward_ratio)
         hashes = []
         for rows in self.wheel_rows:
             h = hashlib.sha256()
@@ -82,9 +107,9 @@ class RunSummary:
             "duration_s": self.body_rows[ticks[-1]][0] if ticks else 0.0,
             "ticks": len(ticks),
             "faults": list(self.faults),
-            "wheels": [
-                {"name": name, "peak_slip": peaks[i], "mean_slip": means[i]} for i, name in enumerate(self.wheel_names)
-            ],
+            "wheels": wheels,  # peak_slip, mean_slip: unfiltered, every tick of every wheel
+            "peak_grip_slip": self.peak_grip_slip,
+            "slip": self._filtered(ticks),
             "c": {
                 "min": min(cs) if cs else None,
                 "mean": sum(cs) / len(cs) if cs else None,
@@ -93,6 +118,25 @@ class RunSummary:
             "trajectory_hash": combine(hashes),
         }
 
+    def _filtered(self, ticks: list[int]) -> dict[str, Any] | None:
+        """services.recorder.slip_metrics over the ticks that have every input it needs."""
+        if self.wheel_info is None or self.peak_grip_slip is None:
+            return None
+        rows = [
+            k
+            for k in ticks
+            if self.body_rows[k][1] is not None and k in self.contact_rows and all(k in o for o in self.omega_rows)
+        ]
+        return slip_figures(
+            [self.body_rows[k][0] for k in rows],
+            [self.body_rows[k][1] for k in rows],
+            [self.contact_rows[k][0] for k in rows],
+            [[o[k] for o in self.omega_rows] for k in rows],
+            [self.contact_rows[k][1] for k in rows],
+            self.wheel_info,
+            self.peak_grip_slip,
+        )
+
 
 def render(result: dict[str, Any]) -> str:
     """The table a person reads at the end of a run."""
@@ -100,13 +144,21 @@ def render(result: dict[str, Any]) -> str:
     lines = [
         f"climbed: {'yes' if result['climbed'] else 'no'}   finished: {'yes' if result['finished'] else 'no'}"
         f"   time: {result['duration_s']:.3f} s   ticks: {result['ticks']}",
-        f"{'wheel':<16}{'peak slip':>10}{'mean slip':>11}",
+        f"{'wheel':<16}{'peak slip':>10}{'mean slip':>11}   (unfiltered)",
     ]
     for w in result["wheels"]:
         if w["peak_slip"] is None:
             lines.append(f"{w['name']:<16}{'n/a':>10}{'n/a':>11}   (no ground truth)")
         else:
             lines.append(f"{w['name']:<16}{100 * w['peak_slip']:>9.1f}%{100 * w['mean_slip']:>10.1f}%")
+    if (slip := result.get("slip")) is not None:
+        for name, label in (("contact", "contact-point v"), ("body", "body speed v, eq. (6)")):
+            f = slip[name]
+            groups = "  ".join(f"{g} {_pct(v)}" for g, v in f["per_group"].items())
+            lines.append(
+                f"slip, wheels in contact and turning, {label}: peak {_pct(f['peak_contact'])}  "
+                f"mean |S| {_pct(f['mean_abs'])}  per group: {groups}"
+            )
     if c["min"] is not None:
         below = 100 * c["fraction_below_1"]
         lines.append(f"c: min {c['min']:.3f}  mean {c['mean']:.3f}  below 1 for {below:.1f}% of ticks")
@@ -114,6 +166,10 @@ def render(result: dict[str, Any]) -> str:
         lines.append(f"fault: {fault}")
     lines.append(f"trajectory_hash: {result['trajectory_hash']}")
     return "\n".join(lines)
+
+
+def _pct(v: float | None) -> str:
+    return "n/a" if v is None else f"{100 * v:.1f}%"
 
 
 def dumps(result: dict[str, Any]) -> str:

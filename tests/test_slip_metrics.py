@@ -1,0 +1,50 @@
+"""The filtered slip figures: wheels off the ground or barely turning do not count, slip is smoothed
+over 0.3 s, peaks are per group, the mean is of |S|."""
+
+import pytest
+
+from services.recorder.slip_metrics import WheelInfo, slip_figures
+
+DT = 0.005
+WHEELS = [WheelInfo("a", "front", 0.066, 1.0), WheelInfo("b", "rear", 0.066, 1.0)]
+
+
+def run(n, slip, normal, omega, vx=0.2):
+    t = [k * DT for k in range(n)]
+    return slip_figures(t, [slip(k) for k in range(n)], [normal(k) for k in range(n)],
+                        [omega(k) for k in range(n)], [vx] * n, WHEELS, peak_slip=0.15)  # fmt: skip
+
+
+def test_a_wheel_in_the_air_or_creeping_does_not_count():
+    rolling = 0.2 / 0.066
+    # wheel a spins at 100 % in the air from tick 100 on; wheel b creeps at 0.01 m/s (100 % by eq. 6)
+    f = run(
+        400,
+        slip=lambda k: [1.0 if k >= 100 else 0.0, 1.0],
+        normal=lambda k: [30.0 if k < 100 else 1.0, 30.0],
+        omega=lambda k: [rolling, 0.01 / 0.066],
+    )
+    assert f["contact"]["peak_contact"] == pytest.approx(0.0)
+    assert f["contact"]["per_group"] == {"front": 0.0, "rear": None}
+    assert f["filter"]["counted_fraction"] == pytest.approx(100 / 800)
+
+
+def test_a_one_tick_spike_is_smoothed_and_the_mean_is_of_magnitudes():
+    rolling = 0.2 / 0.066
+    f = run(
+        400,
+        slip=lambda k: [0.9 if k == 200 else (0.1 if k % 2 else -0.1), 0.3],
+        normal=lambda k: [30.0, 30.0],
+        omega=lambda k: [rolling, rolling],
+    )
+    c = f["contact"]
+    assert c["per_wheel_peak"][0] < 0.1  # 0.9 for one tick of 60 is 0.015 above the window's mean
+    assert c["per_wheel_peak"][1] == pytest.approx(0.3)
+    assert c["mean_abs"] == pytest.approx((399 * 0.1 + 0.9 + 400 * 0.3) / 800)
+    assert c["time_above_peak_grip_s"] == {"a": 0.0, "b": pytest.approx(400 * DT)}
+
+
+def test_body_speed_slip_is_eq_6_with_the_wheels_flat_floor_ratio():
+    f = run(100, slip=lambda k: [0.0, 0.0], normal=lambda k: [30.0, 30.0], omega=lambda k: [0.4 / 0.066] * 2, vx=0.2)
+    assert f["body"]["peak_contact"] == pytest.approx(0.5)
+    assert f["body"]["mean_abs"] == pytest.approx(0.5)
