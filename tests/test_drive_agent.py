@@ -10,9 +10,9 @@ from stack.compose import load
 from stack.node import NodeContext
 
 
-def agent(tmp_path, index=2):
+def agent(tmp_path, index=2, **settings):
     compose = load("compose/step125.yaml")
-    return DriveAgent(NodeContext("drive", index, 7, Settings(), compose, tmp_path))
+    return DriveAgent(NodeContext("drive", index, 7, Settings(**settings), compose, tmp_path))
 
 
 def estimate(c, scale=None):
@@ -84,3 +84,21 @@ def test_a_supervisor_fault_means_zero_torque_not_braking(tmp_path):
     assert a.step(5, inputs(omega=-20.0, v_ref=0.0))["command"].torque != 0.0, "a zero reference brakes"
     out = a.step(6, inputs(omega=-20.0, v_ref=0.0, tick=6, torque_off=True))  # the supervisor's safe stop
     assert out["command"].torque == 0.0 and out["command"].tau == 0.0
+
+
+def test_c_on_the_reference_slows_the_loop_instead_of_scaling_its_output(tmp_path):
+    torque, reference = agent(tmp_path), agent(tmp_path, apply_c="reference")
+    plain = agent(tmp_path).step(5, inputs(omega=2.0, v_ref=0.25))["command"]
+    by_torque = torque.step(5, inputs(omega=2.0, v_ref=0.25, est=estimate(0.5)))["command"]
+    by_ref = reference.step(5, inputs(omega=2.0, v_ref=0.25, est=estimate(0.5)))["command"]
+    assert by_ref.torque == by_ref.tau  # nothing after the loop
+    assert by_ref.tau < plain.tau and by_ref.tau != pytest.approx(by_torque.torque)
+    assert by_ref.v_ref == 0.25  # the estimator still compares against the geometric reference
+
+
+def test_the_reported_load_can_be_the_plants_measured_one(tmp_path):
+    a = agent(tmp_path, report_load="measured")
+    state = inputs(omega=2.0)
+    state["state"] = state["state"].model_copy(update={"load": [0.1 * i for i in range(7)]})
+    cmd = a.step(5, state)["command"]
+    assert cmd.tau == pytest.approx(0.2) and cmd.torque != pytest.approx(0.2)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -18,12 +18,23 @@ class Settings(BaseModel):
     ki: float = Field(100.0, ge=0, description="N m per m of integrated rim speed error")
     torque_limit: float | None = Field(None, gt=0, description="N m; default: the vehicle's motor limit")
     max_age_periods: float = Field(3.0, gt=0, description="realtime deadman: state/reference age, control periods")
+    apply_c: Literal["torque", "reference"] = Field(
+        "torque",
+        description="where the estimator's factor acts: 'torque', on the loop's output (eq. 5 as printed); "
+        "'reference', on the velocity reference before the loop (the text's 'adjust the velocity commands', "
+        "every wheel scaled alike so their ratios are kept)",
+    )
+    report_load: Literal["demand", "measured"] = Field(
+        "demand",
+        description="the tau_i reported to the estimator: the loop's torque demand, or the plant's measured load",
+    )
 
 
 class DriveAgent(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         s: Settings = ctx.settings
+        self.s = s
         vehicle = load_vehicle(ctx.compose.vehicle)
         self.wheel = ctx.index
         self.radius = vehicle.wheels[self.wheel].radius
@@ -48,8 +59,14 @@ class DriveAgent(Node):
             return self._zero(tick, omega)  # safe stop: the torque off, as the supervisor's fault asks
         v = self.radius * omega
         v_ref = v_ref if v_ref is not None else 0.0
-        out = self.controller.step(v_ref, v, self._factor(inputs["estimate"]))
-        return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=out.tau_out, v_ref=v_ref, v=v, tau=out.tau)}
+        c = self._factor(inputs["estimate"])
+        if self.s.apply_c == "reference":
+            out = self.controller.step(min(1.0, max(0.0, c)) * v_ref, v)
+        else:
+            out = self.controller.step(v_ref, v, c)
+        load = self._mine(inputs["state"], "load") if self.s.report_load == "measured" else out.tau
+        # v_ref is the geometric reference in both readings: the estimator compares wheels against it
+        return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=out.tau_out, v_ref=v_ref, v=v, tau=load)}
 
     def _factor(self, est: SlipEstimate | None) -> float:
         """The estimator's c (eq. 5); a per-wheel method may send its own factor per wheel."""

@@ -17,6 +17,8 @@ from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speed
 from stack.node import EventBudget, Input, Node, NodeContext, Output
 
 REFUSED_EVENTS = EventBudget(in_full=20)
+STALL_PROGRESS_M = 0.01  # what counts as progress toward the step, for stall_s
+STALL_ANGLE = 0.03  # rad of a link, 1 cm at a 0.34 m arm's tip
 PROGRESS_EVERY_S = 1.0  # sim time between progress events: a person watching a run sees it move
 
 
@@ -26,6 +28,12 @@ class Settings(BaseModel):
     twist: list[float] | None = Field(None, description="[vx, vy, wz] (m/s, m/s, rad/s); overrides speed")
     duration_s: float | None = Field(None, gt=0, description="drive mission: finish ok after this long")
     time_limit_s: float = Field(60.0, gt=0, description="a step mission not climbed by then has failed")
+    stall_s: float | None = Field(
+        None,
+        gt=0,
+        description="a step mission that has neither advanced 1 cm nor turned a link 0.03 rad in this long "
+        "has failed; None = off",
+    )
     ramp_s: float = Field(0.5, ge=0, description="speed ramp at start and stop, s")
     max_tilt: float = Field(0.6, gt=0, description="rad of pitch or roll beyond which the body is not upright")
     on_top_margin: float = Field(0.05, ge=0, description="m the rear wheels must be past the step face")
@@ -64,6 +72,8 @@ class Supervisor(Node):
         self.fault: str | None = None
         self.stop_at: float | None = None
         self.climbed = False
+        self.stalled = False
+        self.progress: tuple[float, list[float], float] | None = None  # travel, link angles, sim time
         self.z0: float | None = None
         self.prev: BodyState | None = None
         self.rates: list[float] | None = None
@@ -221,10 +231,14 @@ class Supervisor(Node):
                 self._begin_stop(body.t)
             elif self.s.duration_s is not None and body.t >= self.s.duration_s or body.t >= self.s.time_limit_s:
                 self._begin_stop(body.t)
+            elif self.step_mission and self._stalled(body, travelled):
+                self.stalled = True
+                self._begin_stop(body.t)
         if self.phase == "stopping" and body.t >= self.stop_at + self.s.ramp_s:
             self.phase = "done"
             ok = self.climbed or not self.step_mission
-            text = "climbed the step" if self.climbed else ("drive done" if ok else "did not climb in time")
+            failed = f"stalled: no progress in {self.s.stall_s:g} s" if self.stalled else "did not climb in time"
+            text = "climbed the step" if self.climbed else ("drive done" if ok else failed)
             self.emit("run.finished", text, tick=tick, ok=ok, climbed=self.climbed, t=body.t, distance=travelled)
         ramp = self.s.ramp_s
         up = min(1.0, (body.t - self.resumed_at) / ramp) if ramp > 0 else 1.0
@@ -233,6 +247,19 @@ class Supervisor(Node):
         if self.phase == "stopping":
             return max(0.0, 1.0 - (body.t - self.stop_at) / ramp) * up if ramp > 0 else 0.0
         return 0.0
+
+    def _stalled(self, body: BodyState, travelled: float) -> bool:
+        """No progress for stall_s: neither 1 cm further toward the step nor a link turned by
+        STALL_ANGLE (a pair walking up the face moves its arm, not the body)."""
+        angles = list(body.link_angles or [])
+        if self.progress is None or len(angles) != len(self.progress[1]):
+            self.progress = (travelled, angles, body.t)
+        ref_travel, ref_angles, since = self.progress
+        turned = any(abs(a - b) >= STALL_ANGLE for a, b in zip(angles, ref_angles, strict=True))
+        if travelled - ref_travel >= STALL_PROGRESS_M or turned:
+            self.progress = (travelled, angles, body.t)
+            return False
+        return self.s.stall_s is not None and body.t - since > self.s.stall_s
 
     def _begin_stop(self, t: float) -> None:
         self.phase, self.stop_at = "stopping", t
