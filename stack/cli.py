@@ -126,40 +126,45 @@ def cmd_experiment_drawbar(args: argparse.Namespace) -> int:
 def cmd_experiment_paper(args: argparse.Namespace) -> int:
     import json
 
-    from services.experiment.paper import METHODS, command_line, experiment
+    from services.experiment.methods import METHODS, QUICK
+    from services.vehicle import VehicleFileError, load_vehicle
 
-    methods_known = METHODS
-    methods = args.methods.split(",") if args.methods else list(methods_known)
-    unknown = [m for m in methods if m not in methods_known]
-    if unknown:
-        print(
-            f"holostep: --methods: unknown {', '.join(unknown)}; allowed: {', '.join(methods_known)}", file=sys.stderr
-        )
+    methods = args.methods.split(",") if args.methods else list(QUICK if args.quick else METHODS)
+    problems = [f"--methods: unknown {m!r}; allowed: {', '.join(METHODS)}" for m in methods if m not in METHODS]
+    if args.seeds < 2:
+        problems.append("--seeds: at least 2 seeded starts per height")
+    try:
+        load(args.compose)  # a bad compose file is a one-line error before any run starts
+        if args.vehicle:
+            load_vehicle(args.vehicle)
+    except (ComposeError, VehicleFileError) as exc:
+        problems.append(str(exc))
+    if problems:
+        for problem in problems:
+            print(f"holostep: {problem}", file=sys.stderr)
         return EXIT_USAGE
-    load(args.compose)  # a bad compose file is a one-line error before any run starts
+    from services.experiment.paper import command_line, experiment
+
     out = Path(args.out or f"runs/experiment-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     result = experiment(
         Path(args.compose).resolve(),
         out,
-        args.runs,
         methods,
-        args.inprocess,
-        args.direction,
-        args.jobs,
-        command_line(sys.argv[1:]),
+        seeds=args.seeds,
+        quick=args.quick,
+        vehicle_file=Path(args.vehicle).resolve() if args.vehicle else None,
+        direction=args.direction,
+        jobs=args.jobs,
+        cluster=args.cluster,
+        command=command_line(sys.argv[1:]),
     )
     if args.json:
-        print(
-            json.dumps(
-                {
-                    m: {k: row[k] for k in ("peak_slip", "mean_slip", "max_step_m")}
-                    for m, row in result["table"].items()
-                },
-                indent=2,
-            )
-        )
+        light = {m: {k: v for k, v in r.items() if k != "curve"} for m, r in result["methods"].items()}
+        print(json.dumps({**result, "methods": light}, indent=2))
     else:
-        print((out / "report.md").read_text().split("\n\n![")[0].split("\n\n", 2)[-1])
+        from services.experiment.report import table_md
+
+        print(table_md(result))
         print(f"report: {out / 'report.md'}")
     return 0
 
@@ -291,20 +296,18 @@ def parser() -> argparse.ArgumentParser:
     exp_p = sub.add_parser("experiment", help="the paper's experiments")
     esub = exp_p.add_subparsers(dest="experiment", required=True, metavar="NAME")
     paper = esub.add_parser(
-        "paper", help="Run A (slip on 125 mm) and Run B (highest step) for each method, and a report"
+        "paper", help="P(climb | h) and h50 per method with intervals, the 125 mm slip figures, and a report"
     )
-    paper.add_argument("--runs", type=int, default=3, help="seeded starts per method and height (default 3)")
-    paper.add_argument("--out", help="report directory (default runs/experiment-<time>)")
-    paper.add_argument(
-        "--inprocess",
-        action="store_true",
-        help="compose in one process per run (fast); adds one distributed twin per method",
-    )
-    paper.add_argument("--json", action="store_true", help="print the table as JSON")
+    paper.add_argument("--seeds", type=int, default=20, help="fresh seeded starts per height (default 20)")
+    paper.add_argument("--quick", action="store_true", help="a smoke run: two methods, three heights, three seeds")
+    paper.add_argument("--out", help="report directory (default runs/experiment-<time>); a rerun resumes from it")
+    paper.add_argument("--json", action="store_true", help="print the results as one JSON object")
     paper.add_argument("--direction", choices=["forward", "backward"], default="forward")
-    paper.add_argument("--methods", help="comma-separated estimator methods (default: all)")
-    paper.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel in-process runs")
-    paper.add_argument("--compose", default="compose/paper.yaml", help="the base process set (the calibrated vehicle)")
+    paper.add_argument("--methods", help="comma-separated methods (default: all; services/experiment/methods.py)")
+    paper.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="local cluster workers (default: cores)")
+    paper.add_argument("--cluster", metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://10.0.0.5:8786, instead")
+    paper.add_argument("--compose", default="compose/paper.yaml", help="the base process set")
+    paper.add_argument("--vehicle", help="another vehicle file in the base set's place (e.g. one of the regime family)")
     paper.set_defaults(func=cmd_experiment_paper)
     drawbar = esub.add_parser("drawbar", help="the contact model checked in pybullet: traction against imposed slip")
     drawbar.add_argument("--vehicle", default="compose/vehicles/default.yaml", help="vehicle file (wheel, friction)")

@@ -1,81 +1,93 @@
-"""The experiment's logic: the height sweep's rules, the 2-of-3 criterion, the passing window."""
+"""The experiment's logic: the fine grid around a transition, the logistic fit and its interval, the
+paired test, trials and their config hashes, and a smoke run of the whole command."""
 
 from __future__ import annotations
 
+import json
+
+import numpy as np
 import pytest
 
-from services.experiment.paper import climbed_at, sweep
-from services.experiment.trials import Trial, passing_window, track
+from services.experiment.methods import METHODS
+from services.experiment.paper import _fine_grid
+from services.experiment.stats import climbability, firth_logit, mcnemar_exact, rate_ci
+from services.experiment.trials import Trial, job_for, track
 from services.recorder.inspect import Recording
-from services.vehicle import load_vehicle, wheel_positions
-from stack.compose import load
+from tests.conftest import ROOT, holostep
+
+PAPER = ROOT / "compose/paper.yaml"
 
 
-class ThresholdRunner:
-    """Climbs below a per-method height; seed 3 also fails at the limit itself, to test 2 of 3."""
-
-    def __init__(self, limits: dict[str, float]) -> None:
-        self.limits = limits
-        self.calls: list[Trial] = []
-
-    def run(self, trials: list[Trial]) -> list[dict]:
-        self.calls += trials
-        out = []
-        for t in trials:
-            lim = self.limits[t.method]
-            out.append({"climbed": t.height < lim - 1e-9 or (abs(t.height - lim) < 1e-9 and t.seed != 3)})
-        return out
+def outcomes(h50: float, heights, seeds: int, width: float = 0.006, seed: int = 1):
+    rng = np.random.default_rng(seed)
+    h = np.repeat(heights, seeds)
+    return h, rng.random(len(h)) < 1.0 / (1.0 + np.exp((h - h50) / width))
 
 
-def test_two_of_three():
-    assert climbed_at([{"climbed": True}, {"climbed": True}, {"climbed": False}])
-    assert not climbed_at([{"climbed": True}, {"climbed": False}, {"climbed": False}])
-    assert climbed_at([{"climbed": True}])
+def test_h50_is_found_within_its_interval():
+    h, y = outcomes(0.137, np.arange(0.10, 0.171, 0.01), 20)
+    c = climbability(h, y)
+    assert c.h50_ci[0] <= 0.137 <= c.h50_ci[1]
+    assert c.h50_ci[1] - c.h50_ci[0] < 0.02
+    assert c.curve_lo[0] <= c.curve_p[0] <= c.curve_hi[0]
 
 
-def test_sweep_goes_up_until_two_heights_fail_and_down_when_125_fails():
-    runner = ThresholdRunner({"a": 0.150, "b": 0.110, "c": 0.400})
-    result = sweep(runner, ["a", "b", "c"], 3, "forward")
-    assert result["a"]["max_step_m"] == pytest.approx(0.150)
-    assert set(result["a"]["heights"]) >= {0.155, 0.160} and 0.165 not in result["a"]["heights"]
-    assert result["b"]["max_step_m"] == pytest.approx(0.110)
-    assert min(result["b"]["heights"]) == pytest.approx(0.110)
-    assert result["c"]["max_step_m"] == pytest.approx(0.300), "the sweep stops at its ceiling"
-    assert all(
-        len({t.seed for t in runner.calls if t.method == "a" and t.height == h}) == 3 for h in result["a"]["heights"]
-    )
+def test_separated_outcomes_still_give_a_finite_fit():
+    fit = firth_logit([0.10] * 5 + [0.12] * 5, [True] * 5 + [False] * 5)
+    assert fit.b1 < 0 and 0.10 < fit.h50 < 0.12
 
 
-def test_nothing_climbed_is_none():
-    assert sweep(ThresholdRunner({"a": 0.0}), ["a"], 1, "forward")["a"]["max_step_m"] is None
+def test_the_fine_grid_is_centred_on_the_coarse_transition():
+    def coarse(limit):
+        return [
+            {"trial": {"height": h}, "climbed": h < limit}
+            for h in (0.065, 0.095, 0.125, 0.155, 0.185)
+            for _ in range(3)
+        ]
+
+    assert _fine_grid(coarse(0.14)) == [0.12, 0.13, 0.14, 0.15, 0.16]
+    assert abs(_fine_grid(coarse(1.0))[2] - 0.185) <= 0.0051, "all climbed: at the top of the scan"
+    assert abs(_fine_grid(coarse(0.0))[2] - 0.065) <= 0.0051, "none climbed: at its foot"
 
 
-def _recording(xs: list[float]) -> Recording:
-    rec = Recording()
-    for k, x in enumerate(xs):
-        rec.series["/body/x"][k] = (k * 0.005, x)
-        rec.series["/body/z"][k] = (k * 0.005, 0.2)
-    return rec
+def test_paired_test_counts_only_discordant_common_starts():
+    a = {1: True, 2: True, 3: False, 4: True, 5: True}
+    b = {1: False, 2: True, 3: False, 4: False, 6: True}
+    t = mcnemar_exact(a, b)
+    assert (t["pairs"], t["a_only"], t["b_only"]) == (4, 2, 0)
+    assert t["p_value"] == pytest.approx(0.5)  # two discordant pairs, both one way: 2 * 0.5**2
+    assert rate_ci(0, 20)[1] == pytest.approx(0.168, abs=0.001)  # Clopper-Pearson
 
 
-def test_passing_window_is_leading_rim_at_the_face_to_trailing_rim_past_it():
-    compose = load("compose/step125.yaml")
-    xs = [0.001 * k for k in range(2000)]
-    lo, hi = passing_window(_recording(xs), compose)
-    v = load_vehicle(compose.vehicle)
-    r = max(w.radius for w in v.wheels)
-    px = [p[0] for p in wheel_positions(v)]
-    lead, trail = max(px) + r, min(px) - r
-    assert xs[lo] + lead >= 0.6 > xs[lo - 1] + lead
-    assert xs[hi] + trail >= 0.6 > xs[hi - 1] + trail
-    back = load("compose/step125.yaml", ["scene.direction=backward"])
-    lo_b, hi_b = passing_window(_recording([-x for x in xs]), back)
-    lead_b, trail_b = -min(px) + r, -max(px) - r
-    assert xs[lo_b] + lead_b >= 0.6 > xs[lo_b - 1] + lead_b, "backward: the rear rim leads"
-    assert xs[hi_b] + trail_b >= 0.6 > xs[hi_b - 1] + trail_b
+def test_a_trials_hash_follows_its_config_and_vehicle(tmp_path):
+    a = job_for(PAPER, None, Trial("standard", 0.125, 1000), tmp_path)
+    assert a.key == job_for(PAPER, None, Trial("standard", 0.125, 1000), tmp_path).key
+    assert a.key != job_for(PAPER, None, Trial("standard", 0.125, 1001), tmp_path).key
+    assert a.key != job_for(PAPER, None, Trial("literal", 0.125, 1000), tmp_path).key
+    other = ROOT / "compose/vehicles/default.yaml"
+    assert a.key != job_for(PAPER, other, Trial("standard", 0.125, 1000), tmp_path).key
+    assert all(s in Trial("literal", 0.1, 1).sets() for s in METHODS["literal"].sets)
 
 
 def test_track_keeps_a_point_every_0_3_s():
-    rec = _recording([0.001 * k for k in range(400)])
-    pts = track(rec.series["/body/x"], rec.series["/body/z"])
-    assert len(pts) == 7  # t = 0, 0.3, ..., 1.8 within 2.0 s
+    rec = Recording()
+    for k in range(400):
+        rec.series["/body/x"][k] = (k * 0.005, 0.001 * k)
+        rec.series["/body/z"][k] = (k * 0.005, 0.2)
+    assert len(track(rec.series["/body/x"], rec.series["/body/z"])) == 7  # t = 0, 0.3, ..., 1.8 within 2.0 s
+
+
+@pytest.mark.slow
+def test_quick_experiment_runs_resumes_and_prints_one_json_object(tmp_path):
+    res = holostep("experiment", "paper", "--quick", "--out", str(tmp_path), "--json", timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout)
+    assert out["seeds_per_height"] == 3 and set(out["methods"]) == {"standard", "literal"}
+    for m in out["methods"].values():
+        assert m["h50_ci_m"][0] <= m["h50_m"] <= m["h50_ci_m"][1]
+        assert {"peak_contact", "mean_abs", "per_group"} <= set(m["slip_125"]) and m["trials"] == 9
+    assert (tmp_path / "report.md").is_file() and (tmp_path / "climb_probability.png").is_file()
+    again = holostep("experiment", "paper", "--quick", "--out", str(tmp_path), "--json", timeout=600)
+    assert json.loads(again.stdout)["trials_run"] == 0, "a rerun takes every trial from the cache"
+    bad = holostep("experiment", "paper", "--methods", "nope,standard", "--seeds", "1")
+    assert bad.returncode == 2 and "nope" in bad.stderr and "--seeds" in bad.stderr

@@ -1,219 +1,235 @@
-"""`holostep experiment paper`: the paper's two experiments for every estimator method, and the report.
+"""`holostep experiment paper`: the paper's question asked with statistics, for every method.
 
-Run A: the 125 mm step at 0.25 m/s, K seeded starts per method: peak and overall slip
-while passing the step (medians over the starts). Run B: the highest step each method
-climbs, sweeping the height in 5 mm steps from 125 mm (up while it climbs, until two
-heights in a row fail; down if 125 mm already fails); a height counts as climbed when
-at least two thirds of its K runs end on top, upright, within the time limit.
+For each method: a coarse scan (30 mm apart, a few seeds) finds where climbs turn into failures,
+then a 10 mm grid around that transition is run with `seeds` fresh seeded starts per height (the
+calibration used seeds 1-99; these start at JUDGE_SEED). P(climb | h) is fitted by logistic
+regression and h50, the height climbed with probability 0.5, gets a 95 % bootstrap interval
+(services.experiment.stats). Every method also runs the same seeds on the 125 mm step, for the
+paper's slip figures (filtered, services.recorder.slip_metrics) and for exact paired tests
+against the standard controller on the trials both ran.
 """
 
 from __future__ import annotations
 
 import json
-import math
-import multiprocessing
 import shlex
 import statistics
-import subprocess
-import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any
 
-from services.estimator.core import Method
-from services.experiment.trials import Trial, compose_for, measure, run_trial
+import numpy as np
+from scipy import stats as sps
+
+from services.experiment.cluster import Runner
+from services.experiment.methods import METHODS
+from services.experiment.stats import climbability, mcnemar_exact, rate_ci
+from services.experiment.trials import Trial, job_for
+from services.vehicle import load_vehicle
 from stack.compose import load
 
-METHODS: tuple[str, ...] = get_args(Method)  # every estimator method, in the order they are reported
 PAPER = {
     "standard": {"peak_slip": 1.0, "mean_slip": None, "max_step_m": 0.125},
     "proposed": {"peak_slip": 0.68, "mean_slip": 0.37, "max_step_m": 0.182},
 }
 WHEEL_DIAMETER_M = 0.132
-RUN_A_HEIGHT = 0.125
-SWEEP_STEP = 0.005
-SWEEP_MIN, SWEEP_MAX = 0.050, 0.300
+SLIP_HEIGHT = 0.125
+JUDGE_SEED = 1000  # fresh seeds for judging; calibration used 1-99
+COARSE = tuple(round(0.065 + 0.03 * k, 3) for k in range(7))  # 65 ... 245 mm
+FINE_STEP = 0.010
+FINE_HALF = 2  # heights either side of the transition
+SEEDS, COARSE_SEEDS = 20, 3
+QUICK = {"heights": (0.095, 0.125, 0.155), "seeds": 3}
 
 
-@dataclass
-class Progress:
-    """A one-line progress bar on stderr; the sweep's total is not known ahead, so it grows."""
-
-    total: int = 0
-    done: int = 0
-    started: float = field(default_factory=time.monotonic)
-    label: str = ""
-
-    def add(self, n: int) -> None:
-        self.total += n
-        self.show()
-
-    def tick(self, label: str) -> None:
-        self.done += 1
-        self.label = label
-        self.show()
-
-    def show(self) -> None:
-        width = 30
-        filled = int(width * self.done / self.total) if self.total else 0
-        elapsed = time.monotonic() - self.started
-        line = (
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} runs  {elapsed:5.0f} s  {self.label}"
-        )
-        print(line[:120].ljust(120), end="", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        print(file=sys.stderr)
+def _rounded(h: float) -> float:
+    return round(round(h / FINE_STEP) * FINE_STEP, 3)
 
 
-class Runner:
-    """Runs trials in-process on a pool (one worker per core) or as distributed runs, one at a time."""
+class Plan:
+    """Which trials a method gets, and the jobs for them."""
 
-    def __init__(self, compose_file: Path, out: Path, inprocess: bool, jobs: int, progress: Progress) -> None:
-        self.compose_file = compose_file
-        self.out = out
-        self.inprocess = inprocess
-        self.progress = progress
-        ctx = multiprocessing.get_context("spawn")
-        self.pool = ctx.Pool(jobs) if inprocess and jobs > 1 else None
-        self.cache: dict[Trial, dict[str, Any]] = {}
+    def __init__(self, compose_file: Path, vehicle_file: Path | None, out: Path, direction: str) -> None:
+        self.compose_file, self.vehicle_file, self.out, self.direction = compose_file, vehicle_file, out, direction
 
-    def run(self, trials: list[Trial]) -> list[dict[str, Any]]:
-        todo = [t for t in dict.fromkeys(trials) if t not in self.cache]
-        self.progress.add(len(todo))
-        if self.inprocess:
-            jobs = [(self.compose_file, self.out, t, []) for t in todo]
-            results = self.pool.imap(run_trial, jobs) if self.pool else map(run_trial, jobs)
-        else:
-            results = (self.distributed(t, self.out / "runs" / t.name) for t in todo)
-        for trial, result in zip(todo, results, strict=True):
-            self.cache[trial] = result
-            self.progress.tick(f"{trial.name}: {'climbed' if result['climbed'] else 'failed'}")
-        return [self.cache[t] for t in trials]
-
-    def distributed(self, trial: Trial, run_dir: Path) -> dict[str, Any]:
-        cmd = [sys.executable, "-m", "stack.cli", "up", str(self.compose_file), "--run-dir", str(run_dir)]
-        for s in trial.sets():
-            cmd += ["--set", s]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if not (run_dir / "summary.json").is_file():
-            raise RuntimeError(
-                f"distributed run {trial.name} left no summary (exit {res.returncode}): {res.stdout[-500:]}"
+    def jobs(self, method: str, heights: list[float], seeds: range, keep_first: bool = False) -> list:
+        return [
+            job_for(
+                self.compose_file,
+                self.vehicle_file,
+                Trial(method, h, s, self.direction, keep=keep_first and s == seeds.start),
+                self.out,
             )
-        return measure(trial, compose_for(self.compose_file, trial), run_dir)
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.close()
-            self.pool.join()
+            for h in heights
+            for s in seeds
+        ]
 
 
-def climbed_at(results: list[dict[str, Any]]) -> bool:
-    return sum(r["climbed"] for r in results) >= math.ceil(2 * len(results) / 3)
+def _median_ci(values: list[float]) -> dict[str, Any]:
+    """Median over seeds, with a 95 % bootstrap interval of the median."""
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return {"median": None, "ci": None, "n": 0}
+    if len(set(vals)) == 1:
+        return {"median": vals[0], "ci": [vals[0], vals[0]], "n": len(vals)}
+    res = sps.bootstrap(
+        (np.asarray(vals),), np.median, n_resamples=2000, method="percentile", rng=np.random.default_rng(0)
+    )
+    ci = res.confidence_interval
+    return {"median": statistics.median(vals), "ci": [float(ci.low), float(ci.high)], "n": len(vals)}
 
 
-def sweep(runner: Runner, methods: list[str], runs: int, direction: str) -> dict[str, dict[str, Any]]:
-    """All methods' sweeps advance together, so each round fills the pool."""
-    state = {m: {"h": RUN_A_HEIGHT, "dir": 0, "best": None, "fails": 0, "heights": {}} for m in methods}
-    while active := [m for m, s in state.items() if s["dir"] is not None]:
-        trials = {
-            m: [Trial(m, round(state[m]["h"], 3), seed, direction) for seed in range(1, runs + 1)] for m in active
+def slip_figures(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """The 125 mm trials' filtered slip, contact-point v (the headline) and body speed v, over seeds."""
+    out: dict[str, Any] = {}
+    for kind in ("contact", "body"):
+        figs = [r["slip"][kind] for r in results if r.get("slip")]
+        groups = figs[0]["per_group"] if figs else {}
+        out[kind] = {
+            "peak_contact": _median_ci([f["peak_contact"] for f in figs]),
+            "mean_abs": _median_ci([f["mean_abs"] for f in figs]),
+            "per_group": {g: _median_ci([f["per_group"][g] for f in figs]) for g in groups},
         }
-        results = runner.run([t for ts in trials.values() for t in ts])
-        by_trial = dict(zip([t for ts in trials.values() for t in ts], results, strict=True))
-        for m in active:
-            s = state[m]
-            ok = climbed_at([by_trial[t] for t in trials[m]])
-            s["heights"][s["h"]] = [by_trial[t]["climbed"] for t in trials[m]]
-            if s["dir"] == 0:
-                s["dir"] = 1 if ok else -1
-            if s["dir"] == 1:
-                if ok:
-                    s["best"], s["fails"] = s["h"], 0
-                else:
-                    s["fails"] += 1
-                if s["fails"] >= 2 or s["h"] + SWEEP_STEP > SWEEP_MAX + 1e-9:
-                    s["dir"] = None
-            elif ok or s["h"] - SWEEP_STEP < SWEEP_MIN - 1e-9:
-                s["best"] = s["h"] if ok else None
-                s["dir"] = None
-            if s["dir"] is not None:
-                s["h"] = round(s["h"] + s["dir"] * SWEEP_STEP, 3)
-    return {m: {"max_step_m": s["best"], "heights": dict(sorted(s["heights"].items()))} for m, s in state.items()}
+    return {
+        "peak_contact": out["contact"]["peak_contact"]["median"],
+        "mean_abs": out["contact"]["mean_abs"]["median"],
+        "per_group": {g: v["median"] for g, v in out["contact"]["per_group"].items()},
+        "contact": out["contact"],
+        "body": out["body"],
+        "climbed": sum(r["climbed"] for r in results),
+        "trials": len(results),
+    }
 
 
 def experiment(
     compose_file: Path,
     out: Path,
-    runs: int,
     methods: list[str],
-    inprocess: bool,
-    direction: str,
-    jobs: int,
-    command: str,
+    seeds: int = SEEDS,
+    quick: bool = False,
+    vehicle_file: Path | None = None,
+    direction: str = "forward",
+    jobs: int | None = None,
+    cluster: str | None = None,
+    command: str = "",
 ) -> dict[str, Any]:
+    started = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
-    progress = Progress()
-    runner = Runner(compose_file, out, inprocess, jobs, progress)
+    compose = load(compose_file)
+    vehicle = load_vehicle(vehicle_file or compose.vehicle)
+    plan = Plan(compose_file, vehicle_file, out, direction)
+    seeds = QUICK["seeds"] if quick else seeds
+    judge = range(JUDGE_SEED, JUDGE_SEED + seeds)
+    runner = Runner(out, jobs, cluster)
     try:
-        run_a = {
-            m: runner.run([Trial(m, RUN_A_HEIGHT, seed, direction) for seed in range(1, runs + 1)]) for m in methods
-        }
-        run_b = sweep(runner, methods, runs, direction)
-        twins = distributed_twins(runner, compose_file, out, methods, direction) if inprocess else {}
+        slip_runs = runner.run(
+            [j for m in methods for j in plan.jobs(m, [SLIP_HEIGHT], judge, keep_first=True)], "125 mm"
+        )
+        at_125 = {m: slip_runs[i * seeds : (i + 1) * seeds] for i, m in enumerate(methods)}
+        if quick:
+            fine = {m: list(QUICK["heights"]) for m in methods}
+            coarse: dict[str, list] = {m: [] for m in methods}
+        else:
+            coarse_runs = runner.run(
+                [j for m in methods for j in plan.jobs(m, list(COARSE), range(JUDGE_SEED, JUDGE_SEED + COARSE_SEEDS))],
+                "coarse scan",
+            )
+            per = len(COARSE) * COARSE_SEEDS
+            coarse = {m: coarse_runs[i * per : (i + 1) * per] for i, m in enumerate(methods)}
+            fine = {m: _fine_grid(coarse[m]) for m in methods}
+        fine_runs = runner.run([j for m in methods for j in plan.jobs(m, fine[m], judge)], "fine grid")
     finally:
+        ran, cached = runner.ran, runner.cached
         runner.close()
-        progress.close()
-    table = {
-        m: {
-            "peak_slip": statistics.median(r["peak_slip"] for r in run_a[m]),
-            "mean_slip": statistics.median(r["mean_slip"] for r in run_a[m]),
-            "max_step_m": run_b[m]["max_step_m"],
-            "climbed_125mm": sum(r["climbed"] for r in run_a[m]),
-            "runs": runs,
-        }
-        for m in methods
-    }
+    by_method: dict[str, list[dict[str, Any]]] = {}
+    i = 0
+    for m in methods:
+        n = len(fine[m]) * seeds
+        by_method[m] = fine_runs[i : i + n]
+        i += n
+    table = {m: _method_row(m, by_method[m], coarse[m], at_125[m], at_125.get("standard"), fine[m]) for m in methods}
     result = {
-        "table": table,
-        "run_a": run_a,
-        "run_b": run_b,
-        "twins": twins,
-        "command": command,
+        "vehicle": vehicle.name,
+        "vehicle_file": str(Path(vehicle_file or compose.vehicle).resolve()),
+        "regime": regime(vehicle),
+        "seeds_per_height": seeds,
         "direction": direction,
-        "runs": runs,
-        "inprocess": inprocess,
-        "step_distance": float(load(compose_file).scene.get("step_distance", 0.6)),
+        "quick": quick,
+        "methods": table,
+        "trials_run": ran,
+        "trials_cached": cached,
+        "elapsed_s": round(time.monotonic() - started, 1),
+        "command": command,
     }
-    (out / "results.json").write_text(json.dumps(strip_figures(result), indent=2, sort_keys=True) + "\n")
+    (out / "results.json").write_text(json.dumps(result, indent=2) + "\n")
+    figures = {m: next((r for r in at_125[m] if "figure" in r), None) for m in methods}
     from services.experiment.report import write_report
 
-    write_report(out, result)
+    write_report(out, result, figures)
     return result
 
 
-def distributed_twins(runner: Runner, compose_file: Path, out: Path, methods: list[str], direction: str) -> dict:
-    """One distributed run per method beside its in-process twin: the hashes must match."""
-    twins = {}
-    for m in methods:
-        trial = Trial(m, RUN_A_HEIGHT, 1, direction)
-        dist = runner.distributed(trial, out / "runs" / f"{trial.name}-distributed")
-        inproc = runner.cache[trial]
-        twins[m] = {
-            "trial": trial.name,
-            "inprocess_hash": inproc["trajectory_hash"],
-            "distributed_hash": dist["trajectory_hash"],
-            "equal": inproc["trajectory_hash"] == dist["trajectory_hash"],
-        }
-    return twins
+def _fine_grid(coarse: list[dict[str, Any]]) -> list[float]:
+    """10 mm apart around the coarse scan's transition (its fitted h50, or its edge if all one way)."""
+    h = [r["trial"]["height"] for r in coarse]
+    y = [r["climbed"] for r in coarse]
+    if all(y):
+        centre = max(h)
+    elif not any(y):
+        centre = min(h)
+    else:
+        from services.experiment.stats import firth_logit
+
+        centre = min(max(firth_logit(h, y).h50, min(h)), max(h))
+    mid = _rounded(centre)
+    return [round(mid + k * FINE_STEP, 3) for k in range(-FINE_HALF, FINE_HALF + 1) if mid + k * FINE_STEP > 0.02]
 
 
-def strip_figures(result: dict[str, Any]) -> dict[str, Any]:
-    def clean(r: dict[str, Any]) -> dict[str, Any]:
-        return {k: v for k, v in r.items() if k != "figure"}
+def _method_row(
+    method: str,
+    fine: list[dict[str, Any]],
+    coarse: list[dict[str, Any]],
+    at_125: list[dict[str, Any]],
+    standard_125: list[dict[str, Any]] | None,
+    heights: list[float],
+) -> dict[str, Any]:
+    # one result per start: the 125 mm seeds can stand in the fine grid too
+    trials = list({(r["trial"]["height"], r["trial"]["seed"]): r for r in [*coarse, *fine, *at_125]}.values())
+    h = [r["trial"]["height"] for r in trials]
+    y = [bool(r["climbed"]) for r in trials]
+    fit = climbability(h, y)
+    per_height = {}
+    for height in sorted(set(h)):
+        ys = [yy for hh, yy in zip(h, y, strict=True) if hh == height]
+        per_height[f"{round(height * 1000)}"] = {"climbed": sum(ys), "trials": len(ys), "ci": rate_ci(sum(ys), len(ys))}
+    row = {
+        "about": METHODS[method].about,
+        "sets": list(METHODS[method].sets),
+        "h50_m": fit.h50,
+        "h50_ci_m": list(fit.h50_ci),
+        "trials": len(trials),
+        "fine_grid_mm": [round(x * 1000) for x in heights],
+        "per_height": per_height,
+        "curve": {"h": fit.curve_h, "p": fit.curve_p, "lo": fit.curve_lo, "hi": fit.curve_hi},
+        "slip_125": slip_figures(at_125),
+        "c_mean_125": statistics.mean(r["c_mean"] for r in at_125) if at_125 else None,
+        "c_below_1_125": statistics.mean(r["c_below_1"] for r in at_125) if at_125 else None,
+    }
+    if standard_125 is not None and method != "standard":
+        row["vs_standard_125"] = mcnemar_exact(
+            {r["trial"]["seed"]: r["climbed"] for r in standard_125}, {r["trial"]["seed"]: r["climbed"] for r in at_125}
+        )
+    return row
 
-    return {**result, "run_a": {m: [clean(r) for r in rs] for m, rs in result["run_a"].items()}}
+
+def regime(vehicle) -> dict[str, float]:
+    """tau_max / (mu N r) at the face: above 1 a wheel can spin before its motor stalls (friction
+    limits the climb), below 1 the motor stalls first (torque limits it). N is one wheel's static
+    share of the weight, the load a front wheel presses on the face with at most."""
+    w = vehicle.wheels[0]
+    share = vehicle.total_mass * 9.81 / len(vehicle.wheels)
+    ratio = vehicle.motor.torque_limit / (vehicle.friction.peak_mu * share * w.radius)
+    return {"tau_max_over_mu_n_r": ratio, "wheel_share_n": share}
 
 
 def command_line(argv: list[str]) -> str:

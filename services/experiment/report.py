@@ -1,13 +1,17 @@
-"""The experiment's report: a table beside the paper's own numbers, Fig. 3 and Fig. 4 like figures."""
+"""The experiment's report: h50 per method with intervals, the 125 mm slip figures, the goals, and the
+P(climb | h), Fig. 3 and Fig. 4 like figures."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from services.experiment.paper import PAPER, RUN_A_HEIGHT, WHEEL_DIAMETER_M
-from services.experiment.trials import START_POSITION_SIGMA, START_YAW_SIGMA, TIME_LIMIT_S
+from services.experiment.paper import PAPER, SLIP_HEIGHT, WHEEL_DIAMETER_M
+from services.experiment.trials import STALL_S, START_POSITION_SIGMA, START_YAW_SIGMA, TIME_LIMIT_S
 from services.recorder.inspect import pyplot, save
+
+GOAL_RATIO = 182 / 125  # the paper's highest-step gain
+GOAL_PEAK, GOAL_MEAN = 0.68, 0.37
 
 
 def _pct(x: float | None) -> str:
@@ -15,170 +19,166 @@ def _pct(x: float | None) -> str:
 
 
 def _mm(x: float | None) -> str:
-    return "none" if x is None else f"{1000 * x:.0f} mm"
+    return "n/a" if x is None else f"{1000 * x:.0f}"
 
 
-def _ratio(x: float | None) -> str:
-    return "n/a" if x is None else f"{x / WHEEL_DIAMETER_M:.2f}"
+def _ci_mm(ci: list[float] | None) -> str:
+    return "n/a" if not ci else f"[{1000 * ci[0]:.0f}, {1000 * ci[1]:.0f}]"
 
 
-def table_md(table: dict[str, dict[str, Any]]) -> str:
-    methods = list(table)
-    head = "| figure | paper: standard | paper: proposed | " + " | ".join(f"ours: {m}" for m in methods) + " |"
-    sep = "| --- " * (3 + len(methods)) + "|"
-    rows = [
-        ("peak slip, 125 mm step, 0.25 m/s", "peak_slip", _pct),
-        ("overall slip, same runs", "mean_slip", _pct),
-        ("highest step climbed", "max_step_m", _mm),
-        ("highest step / wheel diameter", "max_step_m", _ratio),
+def _ci_pct(f: dict[str, Any]) -> str:
+    if f["median"] is None:
+        return "n/a"
+    return f"{_pct(f['median'])} [{100 * f['ci'][0]:.0f}, {100 * f['ci'][1]:.0f}]"
+
+
+def table_md(result: dict[str, Any]) -> str:
+    methods = result["methods"]
+    std = methods.get("standard", {}).get("h50_m")
+    lines = [
+        "| method | h50 (mm) | 95 % CI (mm) | h50 / standard | h50 / wheel diameter | 125 mm climbed "
+        "| peak slip, 125 mm | mean abs slip, 125 mm | front / middle / rear peak | paired test vs standard (125 mm) |",
+        "| --- " * 10 + "|",
     ]
-    lines = [head, sep]
-    for label, key, fmt in rows:
-        paper = [fmt(PAPER[m][key]) for m in ("standard", "proposed")]
-        ours = [fmt(table[m][key]) for m in methods]
-        lines.append(f"| {label} | " + " | ".join(paper + ours) + " |")
-    climbs = [f"{table[m]['climbed_125mm']}/{table[m]['runs']}" for m in methods]
-    lines.append("| runs that climbed 125 mm | yes | yes | " + " | ".join(climbs) + " |")
+    for m, r in methods.items():
+        s = r["slip_125"]
+        groups = " / ".join(_pct(v) for v in s["per_group"].values())
+        test = r.get("vs_standard_125")
+        test_s = f"{test['b_only']} vs {test['a_only']}, p = {test['p_value']:.2g}" if test else ""
+        rel = f"{r['h50_m'] / std:.2f}" if std else "n/a"
+        lines.append(
+            f"| {m} | {_mm(r['h50_m'])} | {_ci_mm(r['h50_ci_m'])} | {rel} | {r['h50_m'] / WHEEL_DIAMETER_M:.2f} "
+            f"| {s['climbed']}/{s['trials']} | {_ci_pct(s['contact']['peak_contact'])} "
+            f"| {_ci_pct(s['contact']['mean_abs'])} | {groups} | {test_s} |"
+        )
     return "\n".join(lines)
 
 
-GOAL_RATIO = 182 / 125  # the paper's highest-step gain
-GOAL_PEAK, GOAL_MEAN = 0.68, 0.37
-
-
-def goals_md(table: dict[str, dict[str, Any]]) -> list[str]:
+def goals_md(result: dict[str, Any]) -> list[str]:
     """The issue's aims, each met or missed by how much, from the table alone."""
-    std = table.get("standard", {}).get("max_step_m")
-    others = {m: r for m, r in table.items() if m != "standard"}
+    methods = result["methods"]
     lines = ["## Against the goals", ""]
-    if std is not None:
-        off = round(1000 * (std - PAPER["standard"]["max_step_m"]))
-        lines.append(
-            f"- Calibration: the standard's highest step is {_mm(std)}, {off:+.0f} mm from the paper's 125 mm "
-            f"({'within' if abs(off) <= 10 else 'outside'} the +-10 mm band)."
-        )
-    if not others or std is None:
-        return lines
-    best = max(others, key=lambda m: others[m]["max_step_m"] or 0.0)
-    b = others[best]
-    if b["max_step_m"] is None:
-        lines.append(f"- No method other than the standard climbed any height; goal {GOAL_RATIO:.2f}x missed.")
-    else:
-        ratio, want = b["max_step_m"] / std, GOAL_RATIO * std
-        verdict = "met" if ratio >= GOAL_RATIO else f"missed by {1000 * (want - b['max_step_m']):.0f} mm"
-        lines.append(
-            f"- Highest step: best is `{best}`, {_mm(b['max_step_m'])} = {ratio:.2f}x the standard's; "
-            f"goal {GOAL_RATIO:.2f}x ({_mm(want)}): {verdict}."
-        )
-    for m, r in others.items():
-        peak_v = "met" if r["peak_slip"] <= GOAL_PEAK else f"missed by {100 * (r['peak_slip'] - GOAL_PEAK):.0f} points"
-        mean_v = "met" if r["mean_slip"] <= GOAL_MEAN else f"missed by {100 * (r['mean_slip'] - GOAL_MEAN):.0f} points"
-        lines.append(
-            f"- `{m}` on 125 mm: peak slip {_pct(r['peak_slip'])} (goal 68 %: {peak_v}), overall "
-            f"{_pct(r['mean_slip'])} (goal 37 %: {mean_v}); climbed {r['climbed_125mm']}/{r['runs']}; "
-            f"highest step {_mm(r['max_step_m'])}."
-        )
+    std = methods.get("standard")
+    if std is None:
+        return [*lines, "- No standard run: nothing to compare with.", ""]
+    off = 1000 * (std["h50_m"] - PAPER["standard"]["max_step_m"])
     lines.append(
-        "- What was tried: the calibration sweep (about 30 vehicle settings, standard only) is in "
-        "docs/vehicle.md, Calibration; the estimator's conditioning and the per-wheel method, with why "
-        "the paper's global c stalls this vehicle, are in docs/estimator.md."
+        f"- Calibration: the standard's h50 is {_mm(std['h50_m'])} mm {_ci_mm(std['h50_ci_m'])}, {off:+.0f} mm from "
+        f"the paper's 125 mm ({'within' if abs(off) <= 10 else 'outside'} the +-10 mm band)."
     )
-    return lines
-
-
-def fig3(out: Path, result: dict[str, Any]) -> Path:
-    plt = pyplot()
-    methods = list(result["table"])
-    fig, axes = plt.subplots(len(methods), 1, figsize=(9, 2.8 * len(methods)), sharex=True, squeeze=False)
-    for ax, m in zip(axes[:, 0], methods, strict=True):
-        first = result["run_a"][m][0]
-        fig_data = first["figure"]
-        for i, s in enumerate(fig_data["slip"]):
-            ax.plot(fig_data["t"], [100 * v for v in s], lw=0.8, label=f"wheel {i}")
-        lo, hi = first["window_ticks"]
-        ax.set(
-            ylabel="slip ratio (%)",
-            ylim=(-20, 105),
-            title=f"{m}: peak {100 * first['peak_slip']:.0f} %, overall {100 * first['mean_slip']:.0f} % "
-            f"while passing ({first['name']})",
+    others = {m: r for m, r in methods.items() if m != "standard"}
+    if not others:
+        return [*lines, ""]
+    best_m, best = max(others.items(), key=lambda kv: kv[1]["h50_m"])
+    ratio = best["h50_m"] / std["h50_m"]
+    apart = best["h50_ci_m"][0] > std["h50_ci_m"][1]
+    lines.append(
+        f"- Highest step: the best method is `{best_m}`, h50 {_mm(best['h50_m'])} mm {_ci_mm(best['h50_ci_m'])}, "
+        f"{ratio:.2f} times the standard's (goal {GOAL_RATIO:.2f}: "
+        f"{'met' if ratio >= GOAL_RATIO and apart else 'missed'}); the intervals "
+        f"{'do not overlap' if apart else 'overlap'}."
+    )
+    for m, r in others.items():
+        s = r["slip_125"]
+        peak, mean = s["peak_contact"], s["mean_abs"]
+        if peak is None or mean is None:
+            continue
+        lines.append(
+            f"- `{m}` at 125 mm: contact-filtered peak slip {_pct(peak)} (goal {_pct(GOAL_PEAK)}: "
+            f"{'met' if peak <= GOAL_PEAK else f'missed by {100 * (peak - GOAL_PEAK):.0f} points'}), "
+            f"mean |S| {_pct(mean)} (goal {_pct(GOAL_MEAN)}: "
+            f"{'met' if mean <= GOAL_MEAN else f'missed by {100 * (mean - GOAL_MEAN):.0f} points'})."
         )
-        ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time (s)")
-    axes[0, 0].legend(ncol=7, fontsize=7, loc="upper left")
-    return save(fig, out / "fig3_slip.png", dpi=110)
+    return [*lines, ""]
 
 
-def fig4(out: Path, result: dict[str, Any]) -> Path:
+def write_report(out: Path, result: dict[str, Any], figures: dict[str, dict[str, Any] | None]) -> None:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(9, 3.6))
-    sign = -1.0 if result["direction"] == "backward" else 1.0
-    face = result["step_distance"]
-    ax.fill_between([sign * face, sign * (face + 1.0)], 0, RUN_A_HEIGHT, color="0.85", label="step")
-    for m in result["table"]:
-        pts = result["run_a"][m][0]["figure"]["track"]
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, lw=0.8, label=m)
-    ax.set(xlabel="x (m)", ylabel="body z (m)", title="Body track passing the 125 mm step, a point every 0.3 s")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return save(fig, out / "fig4_track.png", dpi=110)
-
-
-def write_report(out: Path, result: dict[str, Any]) -> Path:
-    figs = [fig3(out, result), fig4(out, result)]
+    pngs = [_curves(plt, out, result), _fig3(plt, out, figures), _fig4(plt, out, figures)]
+    reg = result["regime"]
     lines = [
-        "# The paper's experiment in holostep",
+        "# The paper's experiment: P(climb | h) per method",
         "",
-        f"Reproduce: `{result['command']}`",
+        f"`{result['command']}`: {result['trials_run']} trials run, {result['trials_cached']} from the cache, "
+        f"{result['elapsed_s'] / 60:.1f} min.",
         "",
-        f"{result['runs']} seeded starts per method and height "
-        f"(start offset sigma {1000 * START_POSITION_SIGMA:.0f} mm,"
-        f" yaw sigma {START_YAW_SIGMA:.2f} rad), approach {result['direction']}, 0.25 m/s, time limit "
-        f"{TIME_LIMIT_S:.0f} s. Slip figures are medians over the starts of each run's peak and overall slip "
-        "(eq. 6, ground truth) while the vehicle passes the step; a height counts as climbed when at least "
-        "two thirds of its runs end on top, upright, within the time limit.",
+        f"Vehicle `{result['vehicle']}` (`{result['vehicle_file']}`), tau_max / (mu N r) at the face "
+        f"{reg['tau_max_over_mu_n_r']:.2f} (N = {reg['wheel_share_n']:.1f} N, a wheel's static share). "
+        f"{result['seeds_per_height']} fresh seeded starts per height (+-{1000 * START_POSITION_SIGMA:.0f} mm, "
+        f"+-{START_YAW_SIGMA} rad), {result['direction']}, 0.25 m/s; a trial fails past {TIME_LIMIT_S:g} s or "
+        f"{STALL_S:g} s without progress. h50 from Firth-penalised logistic regression over every trial of the "
+        f"method, 95 % percentile bootstrap interval. Slip at {1000 * SLIP_HEIGHT:.0f} mm: medians over the "
+        f"seeds with 95 % bootstrap intervals, wheels in contact and turning, 0.3 s moving average "
+        f"(docs/telemetry.md, Slip metrics). Paired test: exact McNemar on the same seeds at 125 mm "
+        f"('x vs y': seeds only the method climbed vs only the standard climbed).",
         "",
-        table_md(result["table"]),
+        table_md(result),
         "",
-        *[f"![{p.stem}]({p.name})" for p in figs],
+        "The paper: standard 125 mm (0.95 D), peaks near 100 %; proposed 182 mm (1.38 D), peak 68 %, overall 37 %.",
         "",
-        *goals_md(result["table"]),
+        *goals_md(result),
+        "## Methods",
         "",
-        "## Run A: 125 mm step",
+        *[f"- `{m}`: {r['about']} (`{' '.join(r['sets'])}`)" for m, r in result["methods"].items()],
         "",
-        "| run | climbed | time | peak slip | overall slip | c mean | c min | trajectory hash |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        *[f"![{p.stem}]({p.name})" for p in pngs if p is not None],
+        "",
     ]
-    for runs in result["run_a"].values():
-        for r in runs:
-            lines.append(
-                f"| {r['name']} | {'yes' if r['climbed'] else 'no'} | {r['time_s']:.2f} s | {_pct(r['peak_slip'])} | "
-                f"{_pct(r['mean_slip'])} | {r['c_mean']:.3f} | {r['c_min']:.3f} | `{r['trajectory_hash']}` |"
-            )
-    lines += ["", "## Run B: height sweep", "", "| method | height | runs climbed |", "| --- | --- | --- |"]
-    for m, b in result["run_b"].items():
-        for h, climbed in b["heights"].items():
-            lines.append(f"| {m} | {_mm(float(h))} | {sum(climbed)}/{len(climbed)} |")
-    if result["twins"]:
-        lines += [
-            "",
-            "## Distributed twins",
-            "",
-            "One distributed run per method (11 processes over Zenoh) beside its in-process twin:",
-            "",
-            "| run | in-process hash | distributed hash | equal |",
-            "| --- | --- | --- | --- |",
-        ]
-        for t in result["twins"].values():
-            lines.append(
-                f"| {t['trial']} | `{t['inprocess_hash']}` | `{t['distributed_hash']}` | "
-                f"{'yes' if t['equal'] else 'NO'} |"
-            )
-    lines += [
-        "",
-        "Every run's recording is `runs/<run>/recording.rrd` beside this report "
-        "(`holostep inspect` reads it; not committed, the command above regenerates it).",
-    ]
-    path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    (out / "report.md").write_text("\n".join(lines))
+
+
+def _curves(plt: Any, out: Path, result: dict[str, Any]) -> Path:
+    fig, ax = plt.subplots(figsize=(9, 5))
+    for m, r in result["methods"].items():
+        c = r["curve"]
+        h = [1000 * x for x in c["h"]]
+        (line,) = ax.plot(h, c["p"], label=f"{m} (h50 {_mm(r['h50_m'])} mm)")
+        ax.fill_between(h, c["lo"], c["hi"], color=line.get_color(), alpha=0.12)
+        pts = r["per_height"]
+        ax.plot([int(k) for k in pts], [v["climbed"] / v["trials"] for v in pts.values()], "o", ms=3,
+                color=line.get_color())  # fmt: skip
+    ax.axhline(0.5, color="k", lw=0.5)
+    ax.set_xlabel("step height (mm)")
+    ax.set_ylabel("P(climb)")
+    ax.set_title("P(climb | h): logistic fit, 95 % bootstrap band, observed rates")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    return save(fig, out / "climb_probability.png")
+
+
+def _pick(figures: dict[str, dict[str, Any] | None]) -> list[tuple[str, dict[str, Any]]]:
+    keep = [m for m in ("standard", "literal", "proposed", "perwheel") if figures.get(m)]
+    return [(m, figures[m]["figure"]) for m in keep]
+
+
+def _fig3(plt: Any, out: Path, figures: dict[str, dict[str, Any] | None]) -> Path | None:
+    picked = _pick(figures)
+    if not picked:
+        return None
+    fig, axes = plt.subplots(len(picked), 1, figsize=(9, 2.4 * len(picked)), sharex=True, squeeze=False)
+    for ax, (m, f) in zip(axes[:, 0], picked, strict=True):
+        for i, s in enumerate(f["slip"]):
+            ax.plot(f["t"], [100 * v for v in s], lw=0.8, label=f"wheel {i}")
+        ax.set_ylabel("slip %")
+        ax.set_title(f"{m}: slip ratio while passing the 125 mm step (first judging seed, unfiltered)", fontsize=9)
+        ax.set_ylim(-100, 105)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=6, ncol=7)
+    return save(fig, out / "fig3_slip.png")
+
+
+def _fig4(plt: Any, out: Path, figures: dict[str, dict[str, Any] | None]) -> Path | None:
+    picked = _pick(figures)
+    if not picked:
+        return None
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for m, f in picked:
+        xs, zs = zip(*f["track"], strict=True) if f["track"] else ((), ())
+        ax.plot(xs, zs, ".-", ms=4, lw=0.6, label=m)
+    ax.set_xlabel("body x (m)")
+    ax.set_ylabel("body z (m)")
+    ax.set_title("Body track passing the 125 mm step, a point every 0.3 s (Fig. 4)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return save(fig, out / "fig4_track.png")

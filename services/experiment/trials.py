@@ -1,27 +1,30 @@
-"""One trial of the paper's experiment: a compose run with a method, a step height and a seeded start,
-and the figures the paper reports, measured while the vehicle passes the step.
+"""One trial of the paper's experiment: the base process set with a method, a step height and a seeded
+start, run in one process, and what it measured.
 
-The passing window runs from the tick the leading wheel's rim reaches the step face to
-the tick the trailing wheel's rim is past it (or the run's end, if it never gets there),
-from ground truth. Peak slip is the highest eq. (6) slip of any wheel in the window;
-overall slip is the mean over the window of the mean over the wheels.
+A trial is self-contained (the resolved compose and the vehicle file's text travel with it), so a
+worker of a cluster on another machine needs only the code; its run directory is a temporary one,
+removed after the summary is read, unless the trial is one whose figures the report draws.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
+import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from services.recorder.inspect import Recording, read
-from services.vehicle import load_vehicle, wheel_positions
+from services.experiment.methods import METHODS
+from services.recorder.inspect import read
 from stack import inprocess
 from stack.compose import Compose, load
 
 START_POSITION_SIGMA = 0.01  # m: seeded start offsets, since outcomes near the limit are chaotic
 START_YAW_SIGMA = 0.02  # rad
 TIME_LIMIT_S = 20.0  # s: a climb that works takes under 10 s at 0.25 m/s
+STALL_S = 3.0  # s without progress ends a trial as failed (supervisor.stall_s)
 FIGURE_EVERY = 4  # ticks between the points kept for figures
 
 
@@ -31,6 +34,7 @@ class Trial:
     height: float  # m
     seed: int
     direction: str = "forward"
+    keep: bool = False  # keep the run's files and its figure data
 
     @property
     def name(self) -> str:
@@ -38,79 +42,87 @@ class Trial:
 
     def sets(self) -> list[str]:
         return [
-            f"estimator.method={self.method}",
+            *METHODS[self.method].sets,
             f"scene.step_height={self.height}",
             f"scene.direction={self.direction}",
             f"seed={self.seed}",
+            f"scene.start.seed={self.seed}",
             f"scene.start.position_sigma={START_POSITION_SIGMA}",
             f"scene.start.yaw_sigma={START_YAW_SIGMA}",
             f"supervisor.time_limit_s={TIME_LIMIT_S}",
+            f"supervisor.stall_s={STALL_S}",
         ]
 
 
-def compose_for(compose_file: Path, trial: Trial, extra: list[str] = ()) -> Compose:
-    return load(compose_file, [*trial.sets(), *extra])
+@dataclass(frozen=True)
+class Job:
+    """What a worker needs: the trial's resolved compose (vehicle path left out), the vehicle file's
+    text, and where to keep the files of a kept trial."""
+
+    trial: Trial
+    compose_json: str
+    vehicle_yaml: str
+    keep_dir: str | None
+
+    @property
+    def key(self) -> str:
+        """The trial's config hash: its result is cached under it."""
+        h = hashlib.sha256(self.compose_json.encode() + b"\0" + self.vehicle_yaml.encode())
+        return h.hexdigest()[:20]
 
 
-def run_trial(job: tuple[Path, Path, Trial, list[str]]) -> dict[str, Any]:
-    """In-process run of one trial (a top-level function, so a process pool can call it)."""
-    compose_file, out, trial, extra = job
-    compose = compose_for(compose_file, trial, extra)
-    run_dir = out / "runs" / trial.name
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "compose.json").write_text(compose.model_dump_json(indent=2))
-    inprocess.run(compose, run_dir)
-    return measure(trial, compose, run_dir)
+def job_for(compose_file: Path, vehicle_file: Path | None, trial: Trial, out: Path) -> Job:
+    compose = load(compose_file, [*trial.sets(), *([] if trial.keep else ["recorder.file=null"])])
+    vehicle = Path(vehicle_file or compose.vehicle)
+    bare = compose.model_copy(update={"vehicle": None})
+    keep = str(out / "runs" / trial.name) if trial.keep else None
+    return Job(trial, bare.model_dump_json(), vehicle.read_text(), keep)
 
 
-def measure(trial: Trial, compose: Compose, run_dir: Path) -> dict[str, Any]:
+def run_job(job: Job) -> dict[str, Any]:
+    """Run one trial in this process (a top-level function, so a cluster's worker can call it)."""
+    scratch = Path(tempfile.mkdtemp(prefix="holostep-trial-"))
+    try:
+        vehicle = scratch / "vehicle.yaml"
+        vehicle.write_text(job.vehicle_yaml)
+        compose = Compose.model_validate_json(job.compose_json).model_copy(update={"vehicle": str(vehicle)})
+        run_dir = Path(job.keep_dir) if job.keep_dir else scratch / "run"
+        run_dir.mkdir(parents=True, exist_ok=True)
+        inprocess.run(compose, run_dir)
+        return measure(job.trial, run_dir, figures=job.keep_dir is not None)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def measure(trial: Trial, run_dir: Path, figures: bool) -> dict[str, Any]:
     summary = json.loads((run_dir / "summary.json").read_text())
-    rec = read(run_dir / "recording.rrd")
-    lo, hi = passing_window(rec, compose)
-    n = len(summary["wheels"])
-    slips = [rec.scalar(f"/wheels/{i}/slip") for i in range(n)]
-    ticks = [k for k in sorted(slips[0]) if lo <= k <= hi and all(k in s for s in slips)]
-    peaks = [max((s[k][1] for k in ticks), default=0.0) for s in slips]
-    overall = sum(sum(s[k][1] for s in slips) / n for k in ticks) / len(ticks) if ticks else 0.0
-    xs, zs = rec.scalar("/body/x"), rec.scalar("/body/z")
-    keep = sorted(slips[0])[::FIGURE_EVERY]
-    return {
+    out = {
         "trial": asdict(trial),
         "name": trial.name,
-        "run_dir": str(run_dir),
         "climbed": summary["climbed"],
         "time_s": summary["duration_s"],
         "trajectory_hash": summary["trajectory_hash"],
-        "window_ticks": [lo, hi],
-        "peak_slip": max(peaks),
-        "peak_slip_per_wheel": peaks,
-        "mean_slip": overall,
+        "slip": summary["slip"],
         "c_mean": summary["c"]["mean"],
         "c_min": summary["c"]["min"],
-        "figure": {
-            "t": [slips[0][k][0] for k in keep],
-            "slip": [[s[k][1] if k in s else 0.0 for k in keep] for s in slips],
-            "track": track(xs, zs),
-        },
+        "c_below_1": summary["c"]["fraction_below_1"],
     }
+    if figures:
+        out["run_dir"] = str(run_dir)
+        out["figure"] = figure(run_dir, len(summary["wheels"]))
+    return out
 
 
-def passing_window(rec: Recording, compose: Compose) -> tuple[int, int]:
-    vehicle = load_vehicle(compose.vehicle)
-    scene = compose.scene
-    sign = -1.0 if scene.get("direction") == "backward" else 1.0
-    face = float(scene.get("step_distance", 0.6))
-    radius = max(w.radius for w in vehicle.wheels)
-    along = [sign * p[0] for p in wheel_positions(vehicle)]
-    lead, trail = max(along) + radius, min(along) - radius
-    xs = rec.scalar("/body/x")
-    ticks = sorted(xs)
-    if not ticks:
-        return 0, -1
-    travel = {k: sign * xs[k][1] for k in ticks}
-    start = next((k for k in ticks if travel[k] + lead >= face), ticks[-1])
-    end = next((k for k in ticks if k >= start and travel[k] + trail >= face), ticks[-1])
-    return start, end
+def figure(run_dir: Path, n: int) -> dict[str, Any]:
+    """Per wheel slip over time and the body's track every 0.3 s: the paper's Fig. 3 and 4."""
+    rec = read(run_dir / "recording.rrd")
+    slips = [rec.scalar(f"/wheels/{i}/slip") for i in range(n)]
+    keep = sorted(slips[0])[::FIGURE_EVERY]
+    return {
+        "t": [slips[0][k][0] for k in keep],
+        "slip": [[s[k][1] if k in s else 0.0 for k in keep] for s in slips],
+        "track": track(rec.scalar("/body/x"), rec.scalar("/body/z")),
+    }
 
 
 def track(xs: dict[int, tuple[float, float]], zs: dict[int, tuple[float, float]], every_s: float = 0.3) -> list:

@@ -194,3 +194,15 @@ class RrdWriter:
         self.flush()
         self.rec.flush()
         self.rec.disconnect()
+
+
+class NullWriter:
+    """RrdWriter's interface writing nothing: for runs that need only their summary (the experiment's
+    trials, thousands of them, whose recordings would fill the disk and cost a fifth of the time)."""
+
+    wall: float | None = None
+
+    def __getattr__(self, name: str):
+        if name in ("link_geometry", "scalar", "poses", "text", "static_text", "flush", "close"):
+            return lambda *args, **kwargs: None
+        raise AttributeError(name)

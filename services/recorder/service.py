@@ -26,7 +26,7 @@ from schemas.messages import (
     WheelCommand,
     WheelStates,
 )
-from services.recorder.rrd import RrdWriter
+from services.recorder.rrd import NullWriter, RrdWriter
 from services.recorder.slip_metrics import wheel_infos
 from services.recorder.summary import RunSummary, dumps, render
 from services.vehicle import load_vehicle
@@ -40,7 +40,7 @@ DRAIN_MAX_S = 1.5  # ... but no longer than this, well inside the runner's 3 s s
 
 class Settings(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    file: str = Field(RECORDING, description="recording file name inside the run dir")
+    file: str | None = Field(RECORDING, description="recording file name inside the run dir; null: summary only")
 
 
 class Recorder(Node):
@@ -53,7 +53,10 @@ class Recorder(Node):
         self.n = len(vehicle.wheels)
         self.dt = 1.0 / ctx.compose.rates.control_hz
         self.summary = RunSummary(self.n, wheel_info=wheel_infos(vehicle), peak_grip_slip=vehicle.friction.peak_slip)
-        self.writer = RrdWriter(ctx.run_dir / ctx.settings.file, ctx.run_dir.name, vehicle, ctx.compose.scene)
+        file = ctx.settings.file
+        self.writer = (
+            RrdWriter(ctx.run_dir / file, ctx.run_dir.name, vehicle, ctx.compose.scene) if file else NullWriter()
+        )
         self.link_names: list[str] | None = None
         self.counts: dict[str, int] = {}
         self.next_seq: dict[str, int] = {}
