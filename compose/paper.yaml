@@ -1,9 +1,9 @@
-# The paper's experiment: the default set over a 125 mm step on the vehicle calibrated to the paper's prototype.
+# The paper's experiment: the default set over a 125 mm step on the friction-limited vehicle calibrated to the paper's prototype.
 name: paper
 mode: lockstep
 seed: 7
 rates: {control_hz: 200, physics_hz: 1000}
-vehicle: vehicles/paper-calibrated.yaml
+vehicle: vehicles/paper-friction-limited.yaml
 scene:
   kind: step
   step_height: 0.125

@@ -92,20 +92,37 @@ def cmd_schemas_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bad_input(problems: list[str], compose: str | None = None, vehicle: str | None = None) -> bool:
+    """Print every mistake in one go, the flags' and the files', and say whether there was any."""
+    from services.vehicle import VehicleFileError, load_vehicle
+
+    try:
+        if compose is not None:
+            load(compose)
+    except ComposeError as exc:
+        problems.append(str(exc))
+    try:
+        if vehicle is not None:
+            load_vehicle(vehicle)
+    except VehicleFileError as exc:
+        problems.append(str(exc))
+    for problem in problems:
+        print(f"holostep: {problem}", file=sys.stderr)
+    return bool(problems)
+
+
 def cmd_experiment_drawbar(args: argparse.Namespace) -> int:
     import json
 
     from services.sim.quiet import banner_to_stderr
-    from services.vehicle import VehicleFileError, load_vehicle
+    from services.vehicle import load_vehicle
+
+    if _bad_input([], vehicle=args.vehicle):
+        return EXIT_USAGE
+    vehicle = load_vehicle(args.vehicle)
 
     with banner_to_stderr():
         from services.experiment.drawbar import experiment
-
-    try:
-        vehicle = load_vehicle(args.vehicle)
-    except VehicleFileError as exc:
-        print(f"holostep: {exc}", file=sys.stderr)
-        return EXIT_USAGE
     result = experiment(vehicle, Path(args.plot) if args.plot else None)
     if args.json:
         print(json.dumps(result, indent=2))
@@ -123,25 +140,33 @@ def cmd_experiment_drawbar(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment_calibrate(args: argparse.Namespace) -> int:
+    import json
+
+    problems = [] if args.ratio > 0 else ["--ratio: a positive tau_max / (mu N r)"]
+    if _bad_input(problems, args.compose, args.base):
+        return EXIT_USAGE
+    from services.experiment.calibrate import calibrate
+
+    out = Path(args.out or f"runs/calibrate-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+    result = calibrate(
+        Path(args.compose).resolve(), Path(args.base), args.ratio, Path(args.write), out, args.jobs, args.cluster
+    )
+    (out / "calibration.json").write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+    return 0 if result["calibrated"] else 1
+
+
 def cmd_experiment_paper(args: argparse.Namespace) -> int:
     import json
 
     from services.experiment.methods import METHODS, QUICK
-    from services.vehicle import VehicleFileError, load_vehicle
 
     methods = args.methods.split(",") if args.methods else list(QUICK if args.quick else METHODS)
     problems = [f"--methods: unknown {m!r}; allowed: {', '.join(METHODS)}" for m in methods if m not in METHODS]
     if args.seeds < 2:
         problems.append("--seeds: at least 2 seeded starts per height")
-    try:
-        load(args.compose)  # a bad compose file is a one-line error before any run starts
-        if args.vehicle:
-            load_vehicle(args.vehicle)
-    except (ComposeError, VehicleFileError) as exc:
-        problems.append(str(exc))
-    if problems:
-        for problem in problems:
-            print(f"holostep: {problem}", file=sys.stderr)
+    if _bad_input(problems, args.compose, args.vehicle):  # before any trial starts
         return EXIT_USAGE
     from services.experiment.paper import command_line, experiment
 
@@ -309,6 +334,19 @@ def parser() -> argparse.ArgumentParser:
     paper.add_argument("--compose", default="compose/paper.yaml", help="the base process set")
     paper.add_argument("--vehicle", help="another vehicle file in the base set's place (e.g. one of the regime family)")
     paper.set_defaults(func=cmd_experiment_paper)
+    cal = esub.add_parser(
+        "calibrate", help="a vehicle of a given regime whose standard controller has h50 = 125 mm (calibration seeds)"
+    )
+    cal.add_argument("--base", default="compose/vehicles/paper-calibrated.yaml", help="the vehicle to start from")
+    cal.add_argument(
+        "--ratio", type=float, required=True, help="tau_max / (mu N r) at the face, kept while calibrating"
+    )
+    cal.add_argument("--write", required=True, help="the vehicle file to write")
+    cal.add_argument("--compose", default="compose/paper.yaml", help="the base process set")
+    cal.add_argument("--out", help="trial cache directory (default runs/calibrate-<time>)")
+    cal.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="local cluster workers (default: cores)")
+    cal.add_argument("--cluster", metavar="ADDRESS", help="a Dask scheduler instead of the local cluster")
+    cal.set_defaults(func=cmd_experiment_calibrate)
     drawbar = esub.add_parser("drawbar", help="the contact model checked in pybullet: traction against imposed slip")
     drawbar.add_argument("--vehicle", default="compose/vehicles/default.yaml", help="vehicle file (wheel, friction)")
     drawbar.add_argument("--json", action="store_true", help="one JSON object: curve, face_curve and the checks")

@@ -45,9 +45,9 @@ def test_the_fine_grid_is_centred_on_the_coarse_transition():
             for _ in range(3)
         ]
 
-    assert _fine_grid(coarse(0.14)) == [0.12, 0.13, 0.14, 0.15, 0.16]
-    assert abs(_fine_grid(coarse(1.0))[2] - 0.185) <= 0.0051, "all climbed: at the top of the scan"
-    assert abs(_fine_grid(coarse(0.0))[2] - 0.065) <= 0.0051, "none climbed: at its foot"
+    assert _fine_grid(coarse(0.14)) == [0.13, 0.14, 0.15]
+    assert abs(_fine_grid(coarse(1.0))[1] - 0.185) <= 0.0051, "all climbed: at the top of the scan"
+    assert abs(_fine_grid(coarse(0.0))[1] - 0.065) <= 0.0051, "none climbed: at its foot"
 
 
 def test_paired_test_counts_only_discordant_common_starts():

@@ -67,7 +67,7 @@ def test_time_limit_fails_a_step_mission(tmp_path):
     assert [e[2]["ok"] for e in events if e[0] == "run.finished"] == [False]
 
 
-def test_a_step_mission_that_makes_no_progress_stalls_but_a_pair_walking_up_the_face_does_not(tmp_path):
+def test_a_step_mission_without_progress_stalls_but_a_pair_walking_up_the_face_does_not(tmp_path):
     node, events = supervisor(tmp_path, "compose/step125.yaml", stall_s=1.0, ramp_s=0.1)
     for k in range(100):  # 0.5 s creeping forward, then standing
         step(node, k, k * 0.005, x=min(k, 60) * 0.001)
@@ -75,8 +75,8 @@ def test_a_step_mission_that_makes_no_progress_stalls_but_a_pair_walking_up_the_
         state = body(k, k * 0.005, x=0.06).model_copy(update={"link_angles": [0.2 * (k - 100) / 300, 0.0]})
         node.step(k, {"body": state, "estop": None, "command": None, "resume": None})
     assert not [e for e in events if e[0] == "run.finished"], "a moving link is progress"
-    for k in range(400, 700):  # then nothing moves for 1.5 s
-        state = body(k, k * 0.005, x=0.06).model_copy(update={"link_angles": [0.2, 0.0]})
+    for k in range(400, 700):  # then the arm only bounces inside the range it has reached, for 1.5 s
+        state = body(k, k * 0.005, x=0.06).model_copy(update={"link_angles": [0.2 - 0.05 * (k % 2), 0.0]})
         node.step(k, {"body": state, "estop": None, "command": None, "resume": None})
     finished = [e[2] for e in events if e[0] == "run.finished"]
     assert [(f["ok"], f["climbed"]) for f in finished] == [(False, False)]

@@ -37,7 +37,7 @@ SLIP_HEIGHT = 0.125
 JUDGE_SEED = 1000  # fresh seeds for judging; calibration used 1-99
 COARSE = tuple(round(0.065 + 0.03 * k, 3) for k in range(7))  # 65 ... 245 mm
 FINE_STEP = 0.010
-FINE_HALF = 2  # heights either side of the transition
+FINE_HALF = 1  # heights either side of the transition
 SEEDS, COARSE_SEEDS = 20, 3
 QUICK = {"heights": (0.095, 0.125, 0.155), "seeds": 3}
 

@@ -23,7 +23,7 @@ from stack.compose import Compose, load
 
 START_POSITION_SIGMA = 0.01  # m: seeded start offsets, since outcomes near the limit are chaotic
 START_YAW_SIGMA = 0.02  # rad
-TIME_LIMIT_S = 20.0  # s: a climb that works takes under 10 s at 0.25 m/s
+TIME_LIMIT_S = 15.0  # s: a climb that works takes under 10 s at 0.25 m/s
 STALL_S = 3.0  # s without progress ends a trial as failed (supervisor.stall_s)
 FIGURE_EVERY = 4  # ticks between the points kept for figures
 

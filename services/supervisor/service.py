@@ -31,8 +31,8 @@ class Settings(BaseModel):
     stall_s: float | None = Field(
         None,
         gt=0,
-        description="a step mission that has neither advanced 1 cm nor turned a link 0.03 rad in this long "
-        "has failed; None = off",
+        description="a step mission that has neither advanced 1 cm further nor turned a link 0.03 rad past "
+        "its range so far in this long has failed; None = off",
     )
     ramp_s: float = Field(0.5, ge=0, description="speed ramp at start and stop, s")
     max_tilt: float = Field(0.6, gt=0, description="rad of pitch or roll beyond which the body is not upright")
@@ -73,7 +73,7 @@ class Supervisor(Node):
         self.stop_at: float | None = None
         self.climbed = False
         self.stalled = False
-        self.progress: tuple[float, list[float], float] | None = None  # travel, link angles, sim time
+        self.progress: tuple[float, list[tuple[float, float]], float] | None = None  # best travel, link range, t
         self.z0: float | None = None
         self.prev: BodyState | None = None
         self.rates: list[float] | None = None
@@ -249,15 +249,17 @@ class Supervisor(Node):
         return 0.0
 
     def _stalled(self, body: BodyState, travelled: float) -> bool:
-        """No progress for stall_s: neither 1 cm further toward the step nor a link turned by
-        STALL_ANGLE (a pair walking up the face moves its arm, not the body)."""
+        """No progress for stall_s: neither 1 cm further toward the step than ever before, nor a link
+        STALL_ANGLE past the furthest it has turned either way (a pair walking up the face turns its
+        arm further; one bouncing against the face does not)."""
         angles = list(body.link_angles or [])
         if self.progress is None or len(angles) != len(self.progress[1]):
-            self.progress = (travelled, angles, body.t)
-        ref_travel, ref_angles, since = self.progress
-        turned = any(abs(a - b) >= STALL_ANGLE for a, b in zip(angles, ref_angles, strict=True))
-        if travelled - ref_travel >= STALL_PROGRESS_M or turned:
-            self.progress = (travelled, angles, body.t)
+            self.progress = (travelled, [(a, a) for a in angles], body.t)
+        best, extremes, since = self.progress
+        turned = any(a > hi + STALL_ANGLE or a < lo - STALL_ANGLE for a, (lo, hi) in zip(angles, extremes, strict=True))
+        if travelled - best >= STALL_PROGRESS_M or turned:
+            widened = [(min(lo, a), max(hi, a)) for a, (lo, hi) in zip(angles, extremes, strict=True)]
+            self.progress = (max(best, travelled), widened, body.t)
             return False
         return self.s.stall_s is not None and body.t - since > self.s.stall_s
 
