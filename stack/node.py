@@ -22,6 +22,11 @@ Outputs = dict[str, Message]
 EmitEvent = Callable[..., None]
 
 
+class NodeStartError(RuntimeError):
+    """A node that cannot start for a reason its operator can act on (a device that refuses a setting,
+    a bus that is not there): the worker reports it in one line, without a traceback, and exits 1."""
+
+
 @dataclass(frozen=True)
 class Input:
     """An input key. `key` is relative to the namespace; `{i}` is the replica index.

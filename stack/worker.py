@@ -16,7 +16,7 @@ from pathlib import Path
 
 from stack import keys, logs, security
 from stack.compose import Compose
-from stack.node import Node, NodeContext
+from stack.node import Node, NodeContext, NodeStartError
 from stack.runner import NodeRunner
 from stack.session import open_node
 
@@ -71,7 +71,11 @@ def main(argv: list[str]) -> int:
     compose = Compose.model_validate_json((run_dir / "compose.json").read_text())
     replicas = compose.services[service].replicas
     logs.setup(service if replicas == 1 else f"{service}.{index}")
-    node = build_node(compose, service, index, run_dir)
+    try:
+        node = build_node(compose, service, index, run_dir)
+    except NodeStartError as exc:
+        log.error("cannot start: %s", exc)
+        return 1
     extra = None
     if compose.router.secure:  # the router's ACL is made from what the built nodes declare
         security.write_declaration(run_dir, node)

@@ -165,6 +165,23 @@ def test_wheel_speeds_follow_the_references_on_emulated_drives(tmp_path, reap):
         assert error < 0.05, f"wheel {i}: mean speed error {error:.3f} m/s"
 
 
+@pytest.mark.slow
+def test_a_drive_that_refuses_the_mode_stops_the_start_naming_the_drive(tmp_path, reap):
+    """0x6060 is taken but 0x6061 keeps the old mode: the bridge reads it back and refuses to start."""
+    lines = _run(tmp_path, reap, "drives.supported_modes=[4]", "hwbridge.channel=239.74.163.214")
+    out = "\n".join(t for _, t in lines)
+    assert "cannot start: drive node 1 (wheel 0): asked for mode of operation 10 (0x6060)" in out, out[-3000:]
+    assert "Traceback" not in out and "run finished" not in out
+
+
+@pytest.mark.slow
+def test_a_drive_without_remote_requests_is_brought_up(tmp_path, reap):
+    """Its PDO COB-IDs carry bit 30 and it refuses one written without it: the bridge keeps the bit."""
+    lines = _run(tmp_path, reap, "drives.rtr=false", "supervisor.duration_s=2", "hwbridge.channel=239.74.163.215")
+    out = "\n".join(t for _, t in lines)
+    assert "run finished (ok)" in out and "plant.fault" not in out, out[-3000:]
+
+
 def _faulted_run(run_dir, inject: str, channel: str):
     procs: list = []
     try:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import canopen
+from canopen.sdo import SdoAbortedError
 from pydantic import BaseModel, ConfigDict, Field
 
 from services.hwbridge import cia402
@@ -39,6 +40,9 @@ from stack.node import Node, NodeContext
 
 EDS = Path(__file__).with_name("drive.eds")
 SYNC_ID = 0x80
+PDO_COMMS = (0x1400, 0x1401, 0x1800, 0x1801)  # the PDOs drive.eds has
+NO_RTR = 0x40000000  # CiA 301 PDO COB-ID bit 30
+VALUE_RANGE_EXCEEDED = 0x06090030
 MAX_STEP_S = 0.05  # a late SYNC advances the model at most this much: a stall is not a teleport
 STOPPED_OMEGA = 0.05  # rad/s below which a quick stop has stopped the wheel
 EventSink = Callable[..., None]
@@ -63,6 +67,16 @@ class Settings(BaseModel):
     inertia: float = Field(0.015, gt=0, description="kg m^2 at the wheel: rotor, wheel and a seventh of the body")
     damping: float = Field(0.05, ge=0, description="N m s/rad at the wheel: rolling and bearing losses")
     friction: float = Field(0.05, ge=0, description="N m at the wheel: Coulomb friction")
+    supported_modes: list[int] = Field(
+        [cia402.MODE_CYCLIC_SYNC_TORQUE, cia402.MODE_PROFILE_TORQUE],
+        description="0x6060 values the drives switch to; another is stored but 0x6061 keeps the old mode "
+        "and the motor gets no torque, as a drive without that mode does",
+    )
+    rtr: bool = Field(
+        True,
+        description="false: PDO COB-IDs carry bit 30 (no RTR) and one written without it "
+        "is refused with abort 0x06090030, as on a drive without remote requests",
+    )
     inject: list[Injection] = Field(default_factory=list)
     realtime_priority: int | None = Field(None, ge=1, le=99, description="SCHED_FIFO priority; None: default")
 
@@ -109,7 +123,8 @@ class EmulatedDrive:
     controlword: int = 0
     target: int = 0  # per mille
     applied: int = 0  # per mille, what the motor got this period
-    mode: int = 0
+    mode: int = 0  # what 0x6060 holds
+    active_mode: int = 0  # what the drive runs and 0x6061 shows
     error_code: int = 0
     rpdos: list[Pdo] = field(default_factory=list)
     tpdos: list[Pdo] = field(default_factory=list)
@@ -132,7 +147,7 @@ class EmulatedDrive:
             cia402.CONTROLWORD: self.controlword,
             cia402.TARGET_TORQUE: self.target,
             cia402.MODE_OF_OPERATION: self.mode,
-            cia402.MODE_DISPLAY: self.mode,
+            cia402.MODE_DISPLAY: self.active_mode,
             cia402.POSITION_ACTUAL: _int32(round(self.motor.angle * k)),
             cia402.VELOCITY_ACTUAL: _int32(round(self.motor.omega * k)),
             cia402.TORQUE_ACTUAL: self.applied,
@@ -152,6 +167,10 @@ class EmulatedDrive:
             self.target = value
         elif index == cia402.MODE_OF_OPERATION:
             self.mode = value
+            if value in self.s.supported_modes:
+                self.active_mode = value
+        elif not self.s.rtr and index in PDO_COMMS and subindex == 1 and not value & NO_RTR:
+            raise SdoAbortedError(VALUE_RANGE_EXCEEDED)
 
     # ---- PDOs from the dictionary the master wrote ----------------------------------------------
     def load_pdos(self) -> None:
@@ -241,7 +260,7 @@ class EmulatedDrive:
         """Per mille for the coming period: the target in a torque mode when enabled, full braking
         while quick-stopping, nothing otherwise (the brake of a disabled drive is not modelled)."""
         limit = self.s.max_torque_permille
-        if self.state is State.OPERATION_ENABLED and self.mode in (
+        if self.state is State.OPERATION_ENABLED and self.active_mode in (
             cia402.MODE_CYCLIC_SYNC_TORQUE,
             cia402.MODE_PROFILE_TORQUE,
         ):
@@ -299,6 +318,10 @@ class DriveEmulator(Node):
             node.set_data(cia402.RATED_TORQUE, 0, struct.pack("<I", s.rated_torque_mnm))
             node.set_data(cia402.MAX_TORQUE, 0, struct.pack("<H", s.max_torque_permille))
             node.set_data(cia402.ENCODER_RESOLUTION, 1, struct.pack("<I", s.encoder_increments))
+            if not s.rtr:
+                for comm in PDO_COMMS:
+                    cob = int.from_bytes(node.get_data(comm, 1), "little")
+                    node.set_data(comm, 1, struct.pack("<I", cob | NO_RTR))
             node.add_read_callback(drive.on_sdo_read)
             node.add_write_callback(drive.on_sdo_write)
             node.nmt.send_command(0x80)  # INITIALISING -> PRE-OPERATIONAL

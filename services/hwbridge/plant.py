@@ -35,6 +35,7 @@ from services.hwbridge import cia402
 from services.hwbridge.bus import open_bus
 from services.hwbridge.cia402 import Scaling, State
 from services.plant import BodySample, PlantSample, WheelSample
+from stack.node import NodeStartError
 
 if TYPE_CHECKING:
     from services.hwbridge.service import LinkEncoder, Settings
@@ -56,9 +57,12 @@ TPDO1 = (0x1800, 0x1A00, 0x180, [(cia402.STATUSWORD, 16), (cia402.TORQUE_ACTUAL,
 TPDO2 = (0x1801, 0x1A01, 0x280, [(cia402.POSITION_ACTUAL, 32)])
 UNUSED_PDOS = [0x1401, 0x1402, 0x1403, 0x1802, 0x1803]  # disabled so that no default mapping loads the bus
 SYNCHRONOUS = 1  # transmission type: every SYNC
+COB_INVALID = 0x80000000  # CiA 301 PDO COB-ID bit 31: the PDO does not exist
+COB_NO_RTR = 0x40000000  # bit 30: no remote request allowed; the drive's to say, so it is kept as read
+MODE_CONFIRM_S = 0.5  # 0x6061 may follow 0x6060 a few cycles late
 
 
-class BridgeError(RuntimeError):
+class BridgeError(NodeStartError):
     """Configuration or activation failed; the message names the drive and what to check."""
 
 
@@ -197,11 +201,12 @@ class HwPlant:
             raise BridgeError(f"{d.name}: rated torque {rated} mN m, encoder {increments}/{revolutions}: not usable")
         d.scaling = Scaling(increments / revolutions, self.s.gear_ratio, rated / 1000.0, d.polarity)
         self._download(node, cia402.MODE_OF_OPERATION, 0, "<b", self.mode, d.name)
+        self._confirm_mode(node, d.name)
         for comm in UNUSED_PDOS:
             self._disable_pdo(node, comm, d.name)
         for comm, mapping, base, entries in (RPDO1, TPDO1, TPDO2):
             self._map_pdo(node, comm, mapping, base + d.node_id, [(i, 0, bits) for i, bits in entries], d.name)
-        self._download(node, cia402.HEARTBEAT_TIME, 0, "<H", self.s.heartbeat_ms, d.name)
+        self._download(node, cia402.HEARTBEAT_TIME, 0, "<H", self.s.heartbeat_ms, d.name, verify=True)
         d.statusword = self._upload(node, cia402.STATUSWORD, 0, "<H", d.name)
         d.position = self._upload(node, cia402.POSITION_ACTUAL, 0, "<i", d.name)
 
@@ -220,14 +225,29 @@ class HwPlant:
         entries: list[tuple[int, int, int]],
         name: str,
     ) -> None:
-        """CiA 301 order: invalidate the PDO, clear its map, write the entries and their count, validate."""
-        self._download(node, comm, 1, "<I", 0x80000000 | cob_id, name)
-        self._download(node, comm, 2, "<B", SYNCHRONOUS, name)
-        self._download(node, mapping, 0, "<B", 0, name)
+        """CiA 301 order: invalidate the PDO, clear its map, write the entries and their count, validate.
+        The COB-ID is read first and its RTR bit kept: a drive without remote requests refuses a
+        COB-ID that claims them (abort 0x06090030). Every value is read back."""
+        keep = self._upload(node, comm, 1, "<I", name) & COB_NO_RTR
+        self._download(node, comm, 1, "<I", COB_INVALID | keep | cob_id, name, verify=True)
+        self._download(node, comm, 2, "<B", SYNCHRONOUS, name, verify=True)
+        self._download(node, mapping, 0, "<B", 0, name, verify=True)
         for sub, (index, subindex, bits) in enumerate(entries, start=1):
-            self._download(node, mapping, sub, "<I", index << 16 | subindex << 8 | bits, name)
-        self._download(node, mapping, 0, "<B", len(entries), name)
-        self._download(node, comm, 1, "<I", cob_id, name)
+            self._download(node, mapping, sub, "<I", index << 16 | subindex << 8 | bits, name, verify=True)
+        self._download(node, mapping, 0, "<B", len(entries), name, verify=True)
+        self._download(node, comm, 1, "<I", keep | cob_id, name, verify=True)
+
+    def _confirm_mode(self, node: canopen.RemoteNode, name: str) -> None:
+        """0x6061 must come to show the mode 0x6060 asked for: a drive that takes the write but not the
+        mode would run the whole mission with its wheel dead."""
+        deadline = time.monotonic() + MODE_CONFIRM_S
+        while (shown := self._upload(node, cia402.MODE_DISPLAY, 0, "<b", name)) != self.mode:
+            if time.monotonic() >= deadline:
+                raise BridgeError(
+                    f"{name}: asked for mode of operation {self.mode} (0x6060), the drive shows {shown} "
+                    f"(0x6061) after {MODE_CONFIRM_S:g} s: it does not support the mode"
+                )
+            time.sleep(0.02)
 
     def _disable_pdo(self, node: canopen.RemoteNode, comm: int, name: str) -> None:
         try:
@@ -236,8 +256,8 @@ class HwPlant:
             if exc.code == OBJECT_MISSING:
                 return  # the drive has fewer PDOs: nothing to disable
             raise BridgeError(f"{name}: reading 0x{comm:04X}.1: {exc}") from None
-        if not cob_id & 0x80000000:
-            self._download(node, comm, 1, "<I", cob_id | 0x80000000, name)
+        if not cob_id & COB_INVALID:
+            self._download(node, comm, 1, "<I", cob_id | COB_INVALID, name, verify=True)
 
     def _upload(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, name: str) -> int:
         try:
@@ -246,11 +266,16 @@ class HwPlant:
             raise BridgeError(f"{name}: reading 0x{index:04X}.{sub}: {exc}") from None
         return struct.unpack(fmt, data[: struct.calcsize(fmt)])[0]
 
-    def _download(self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int, name: str) -> None:
+    def _download(
+        self, node: canopen.RemoteNode, index: int, sub: int, fmt: str, value: int, name: str, verify: bool = False
+    ) -> None:
+        """One SDO write; with `verify`, read back, for a stored parameter a drive may clip or ignore."""
         try:
             node.sdo.download(index, sub, struct.pack(fmt, value))
         except (SdoAbortedError, SdoCommunicationError) as exc:
             raise BridgeError(f"{name}: writing 0x{index:04X}.{sub} = {value}: {exc}") from None
+        if verify and (got := self._upload(node, index, sub, fmt, name)) != value:
+            raise BridgeError(f"{name}: wrote 0x{index:04X}.{sub} = {value}, the drive reads back {got}")
 
     # ---- activate --------------------------------------------------------------------------------
     def activate(self) -> None:
