@@ -31,7 +31,7 @@ NonNegative = Annotated[float, Field(ge=0)]
 
 
 class VehicleFileError(ValueError):
-    """A vehicle file that cannot be used; the message is one line naming file, field and what is allowed."""
+    """A vehicle file that cannot be used; one line per mistake, each naming file, field and what is allowed."""
 
 
 class _Model(BaseModel):
@@ -210,11 +210,11 @@ def load_vehicle(path: str | Path) -> Vehicle:
     try:
         return Vehicle.model_validate(data)
     except ValidationError as e:
-        err = e.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"]) or "<top level>"
-        msg = " ".join(str(err["msg"]).split())
-        more = f" (+{e.error_count() - 1} more)" if e.error_count() > 1 else ""
-        raise VehicleFileError(f"{path}: field '{loc}': {msg}{more}") from None
+        lines = []
+        for err in e.errors():
+            loc = ".".join(str(p) for p in err["loc"]) or "<top level>"
+            lines.append(f"{path}: field '{loc}': {' '.join(str(err['msg']).split())}")
+        raise VehicleFileError("\n".join(lines)) from None
 
 
 # ---- geometry ---------------------------------------------------------------------------------

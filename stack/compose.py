@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class ComposeError(Exception):
-    """A user mistake in a compose file or a --set: one line, exit 2, no traceback."""
+    """User mistakes in a compose file or a --set: one line each, every one found, exit 2, no traceback."""
 
 
 class Strict(BaseModel):
@@ -171,22 +171,30 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
     try:
         compose = Compose.model_validate({**raw, "source": str(path.resolve())})
     except pydantic.ValidationError as exc:
-        raise ComposeError(f"{path}: {describe(exc)}") from None
+        raise ComposeError("\n".join(f"{path}: {line}" for line in describe_all(exc))) from None
     if compose.vehicle is not None:
         vehicle = (path.parent / compose.vehicle).resolve()
         compose = compose.model_copy(update={"vehicle": str(vehicle)})
+    problems: list[str] = []  # every service is checked, so one run of the command shows every mistake
     for name, svc in compose.services.items():
-        module = service_module(path, name, svc)
+        try:
+            module = service_module(path, name, svc)
+        except ComposeError as exc:
+            problems.append(str(exc))
+            continue
         try:
             module.Settings.model_validate(svc.settings)
         except pydantic.ValidationError as exc:
-            raise ComposeError(f"{path}: services.{name}.settings.{describe(exc)}") from None
+            problems += [f"{path}: services.{name}.settings.{line}" for line in describe_all(exc)]
+            continue  # a module's check may take its settings as valid
         check = getattr(module, "check", None)
         if check is not None:
             try:
                 check(compose)
             except ValueError as exc:
-                raise ComposeError(f"{path}: {exc}") from None
+                problems += [f"{path}: {line}" for line in str(exc).splitlines()]
+    if problems:
+        raise ComposeError("\n".join(dict.fromkeys(problems)))  # a check two services share says it once
     return compose
 
 
@@ -200,9 +208,12 @@ def service_module(path: Path, name: str, svc: Service) -> ModuleType:
     return module
 
 
-def describe(exc: pydantic.ValidationError) -> str:
-    """The first error as `field.path: what is wrong (given: value)`."""
-    err = exc.errors()[0]
+def describe_all(exc: pydantic.ValidationError) -> list[str]:
+    """Every error as `field.path: what is wrong (given: value)`."""
+    return [_describe(exc, err) for err in exc.errors()]
+
+
+def _describe(exc: pydantic.ValidationError, err: Any) -> str:
     loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
     msg = err["msg"]
     if err["type"] == "extra_forbidden":

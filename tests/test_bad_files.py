@@ -94,3 +94,17 @@ def test_broken_vehicle_file(capsys, tmp_path, name, make, needle):
 
 def test_at_least_twenty_cases():
     assert len(COMPOSE_CASES) + len(VEHICLE_CASES) >= 20  # the issue asks for 20
+
+
+def test_every_mistake_of_a_file_is_listed_in_one_go(capsys, tmp_path):
+    top = _set(_set(STEP, "speed", 3), "mode", "turbo")
+    code, err = _run(capsys, tmp_path, top)
+    assert code == 2 and "speed" in err and "mode" in err and len(err.splitlines()) == 2, err
+    services = _set(_set(STEP, "services.estimator.settings.methd", "x"), "services.supervisor.settings.twist", [1])
+    vehicle = _set(_set(VEHICLE, "colour", "red"), "body.mass", "heavy")
+    code, err = _run(capsys, tmp_path, _set(services, "scene.kind", "stairs"), vehicle)
+    lines = err.splitlines()
+    for needle in ("methd", "twist", "colour", "body.mass", "scene.kind"):
+        assert sum(needle in line for line in lines) == 1, (needle, err)
+    assert code == 2 and all(line.startswith("holostep: ") or ".yaml" in line for line in lines), err
+    assert not (tmp_path / "run").exists()

@@ -7,8 +7,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from services.plant_node import PlantNode
 from services.sim.scene import Scene
-from services.vehicle import load_vehicle
-from stack.compose import describe
+from services.vehicle import VehicleFileError, load_vehicle
+from stack.compose import describe_all
 from stack.node import Node, NodeContext
 
 
@@ -19,16 +19,23 @@ class Settings(BaseModel):
 
 def check(compose) -> None:
     """Scene and vehicle belong to the sim: refuse a bad one before any process starts."""
+    problems = []
     if compose.vehicle is None:
-        raise ValueError("vehicle: the sim needs a vehicle file")
-    load_vehicle(compose.vehicle)
+        problems.append("vehicle: the sim needs a vehicle file")
+    else:
+        try:
+            load_vehicle(compose.vehicle)
+        except VehicleFileError as exc:
+            problems.append(str(exc))
     try:
         Scene.model_validate(compose.scene)
     except pydantic.ValidationError as exc:
-        raise ValueError(f"scene.{describe(exc)}") from None
+        problems += [f"scene.{line}" for line in describe_all(exc)]
     physics, control = compose.rates.physics_hz, compose.rates.control_hz
     if physics % control:
-        raise ValueError(f"rates: physics_hz ({physics:g}) must be a multiple of control_hz ({control:g})")
+        problems.append(f"rates: physics_hz ({physics:g}) must be a multiple of control_hz ({control:g})")
+    if problems:
+        raise ValueError("\n".join(problems))
 
 
 def build(ctx: NodeContext) -> Node:
