@@ -4,19 +4,24 @@ stack against emulated drives (slow: real processes through the launcher)."""
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
 from pathlib import Path
 
 import can
 import pytest
+import yaml
 
 from services.hwbridge import cia402
 from services.hwbridge.bus import open_bus
 from services.hwbridge.cia402 import Scaling, State
-from services.hwbridge.emulator import Motor
+from services.hwbridge.emulator import DriveEmulator, Motor
+from services.hwbridge.emulator import Settings as EmulatorSettings
 from services.recorder.inspect import read
 from stack.compose import ComposeError, load
-from tests.conftest import ROOT, alive, pids, start_holostep
+from stack.node import NodeContext
+from tests.conftest import ROOT, alive, pids, start_holostep, wait_for_line
 
 EMULATED = "compose/hardware-emulated.yaml"
 HEARTBEAT_MS = 50  # the bridge's default, used by the emulated compose file
@@ -180,6 +185,66 @@ def test_a_drive_without_remote_requests_is_brought_up(tmp_path, reap):
     lines = _run(tmp_path, reap, "drives.rtr=false", "supervisor.duration_s=2", "hwbridge.channel=239.74.163.215")
     out = "\n".join(t for _, t in lines)
     assert "run finished (ok)" in out and "plant.fault" not in out, out[-3000:]
+
+
+def _until(cond, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.005)
+
+
+@pytest.mark.slow
+def test_the_drives_quick_stop_by_themselves_when_the_bridge_is_killed(tmp_path, reap):
+    """The emulated drives run in this process, so they outlive the launcher's stop of everything
+    else; the bridge and the stack are real processes. The bridge is SIGKILLed mid-run: each drive's
+    heartbeat consumer (0x1016) must take it out of OPERATION ENABLED by itself (0x6007: quick stop)."""
+    compose = yaml.safe_load((ROOT / EMULATED).read_text())
+    del compose["services"]["drives"]
+    compose["vehicle"] = str(ROOT / "compose/vehicles/default.yaml")
+    compose["services"]["hwbridge"]["settings"]["channel"] = "239.74.163.216"
+    compose["services"]["supervisor"]["settings"]["duration_s"] = 60.0
+    path = tmp_path / "bridge-and-stack.yaml"
+    path.write_text(yaml.safe_dump(compose))
+    emulator = DriveEmulator(NodeContext("drives", 0, 1, EmulatorSettings(), load(path), tmp_path))
+    aborts: dict[int, float] = {}  # node ID -> when it took the abort connection action
+
+    def on_event(kind: str, text: str = "", **_: object) -> None:
+        if kind == "emulator.abort":
+            aborts.setdefault(int(text.split()[1].rstrip(":")), time.monotonic())
+
+    emulator.emit = on_event
+    run = tmp_path / "run"
+    try:
+        proc = start_holostep("up", str(path), "--run-dir", str(run))
+        reap.append(proc)
+        wait_for_line(proc, "run started", timeout=120)
+        enabled = lambda: all(d.state is State.OPERATION_ENABLED for d in emulator.drives)  # noqa: E731
+        _until(enabled, 10.0, "the drives never reached OPERATION ENABLED")
+        time.sleep(0.5)
+        os.kill(pids(run)["hwbridge"], signal.SIGKILL)
+        killed = time.monotonic()
+        _until(lambda: not any(d.state is State.OPERATION_ENABLED for d in emulator.drives), 5.0,
+               "a drive stayed OPERATION ENABLED after the bridge died")  # fmt: skip
+        states = [d.state for d in emulator.drives]
+        proc.wait(timeout=60)
+    finally:
+        emulator.close()
+    assert all(st in (State.QUICK_STOP_ACTIVE, State.SWITCH_ON_DISABLED) for st in states), states
+    latency = {node: t - killed for node, t in aborts.items()}
+    assert set(latency) == {d.node.id for d in emulator.drives}, aborts
+    # the consumer time is 3 heartbeats after the last one heard, which came up to one period before the kill
+    assert max(latency.values()) <= 3 * HEARTBEAT_MS / 1000 + 0.1, latency
+    lo, hi = 1000 * min(latency.values()), 1000 * max(latency.values())
+    print(f"\nbridge SIGKILL -> drives quick-stop: {lo:.0f}-{hi:.0f} ms")
+
+
+@pytest.mark.slow
+def test_a_drive_without_the_watch_objects_is_a_warning_that_names_the_risk(tmp_path, reap):
+    lines = _run(tmp_path, reap, "drives.watch=false", "supervisor.duration_s=1", "hwbridge.channel=239.74.163.217")
+    out = "\n".join(t for _, t in lines)
+    assert "drive node 4 (wheel 3) has no heartbeat consumer (0x1016)" in out, out[-3000:]
+    assert "run finished (ok)" in out
 
 
 def _faulted_run(run_dir, inject: str, channel: str):

@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import struct
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -43,6 +44,10 @@ SYNC_ID = 0x80
 PDO_COMMS = (0x1400, 0x1401, 0x1800, 0x1801)  # the PDOs drive.eds has
 NO_RTR = 0x40000000  # CiA 301 PDO COB-ID bit 30
 VALUE_RANGE_EXCEEDED = 0x06090030
+OBJECT_MISSING = 0x06020000
+WATCH_OBJECTS = {(0x1016, 1), (0x6007, 0)}  # what `watch: false` leaves out
+WATCHDOG_S = 0.005  # the drive's own clock for its watchdogs, which must run without the master's SYNC
+EMCY_HEARTBEAT = 0x8130  # CiA 301 error code: life guard or heartbeat error
 MAX_STEP_S = 0.05  # a late SYNC advances the model at most this much: a stall is not a teleport
 STOPPED_OMEGA = 0.05  # rad/s below which a quick stop has stopped the wheel
 EventSink = Callable[..., None]
@@ -76,6 +81,11 @@ class Settings(BaseModel):
         True,
         description="false: PDO COB-IDs carry bit 30 (no RTR) and one written without it "
         "is refused with abort 0x06090030, as on a drive without remote requests",
+    )
+    watch: bool = Field(
+        True,
+        description="the drives watch their master (heartbeat consumer 0x1016, abort connection option 0x6007); "
+        "false: those objects are absent, as on a drive without them",
     )
     inject: list[Injection] = Field(default_factory=list)
     realtime_priority: int | None = Field(None, ge=1, le=99, description="SCHED_FIFO priority; None: default")
@@ -133,6 +143,8 @@ class EmulatedDrive:
     last_sync: float | None = None
     silent: bool = False
     injections: list[Injection] = field(default_factory=list)
+    master_heard: float | None = None  # the consumed heartbeat's last arrival; monitoring starts with the first
+    aborted: bool = False  # the connection to the master was lost and 0x6007's action taken
 
     @property
     def increments_per_rad(self) -> float:
@@ -155,10 +167,19 @@ class EmulatedDrive:
         }.get(index)
 
     def on_sdo_read(self, index: int, subindex: int, od: Any) -> int | None:
+        if not self.s.watch and (index, subindex) in WATCH_OBJECTS:
+            raise SdoAbortedError(OBJECT_MISSING)
         return None if self.silent else self.value(index, subindex)
 
     def on_sdo_write(self, index: int, subindex: int, od: Any, data: bytes) -> None:
+        if not self.s.watch and (index, subindex) in WATCH_OBJECTS:
+            raise SdoAbortedError(OBJECT_MISSING)
         self.write(index, subindex, od.decode_raw(data))
+        if (index, subindex) == (0x1016, 1) and (master := od.decode_raw(data) >> 16 & 0x7F):
+            self.node.network.subscribe(0x700 + master, self.on_master_heartbeat)
+
+    def on_master_heartbeat(self, _can_id: int, _data: bytes, _ts: float) -> None:
+        self.master_heard = time.monotonic()
 
     def write(self, index: int, subindex: int, value: int) -> None:
         if index == cia402.CONTROLWORD:
@@ -188,8 +209,7 @@ class EmulatedDrive:
         return Pdo(cob_id & 0x7FF, self._stored(comm, 2), entries)
 
     def _stored(self, index: int, subindex: int) -> int:
-        od = self.node.object_dictionary[index][subindex]
-        return od.decode_raw(self.node.get_data(index, subindex))
+        return _od_var(self.node, index, subindex).decode_raw(self.node.get_data(index, subindex))
 
     def on_rpdo(self, pdo: Pdo, data: bytes) -> None:
         if self.silent:
@@ -242,6 +262,47 @@ class EmulatedDrive:
         self.pending.clear()
         self._state_machine()
         self.applied = self._torque()
+
+    # ---- watching the master (CiA 301 heartbeat consumer, CiA 402 0x6007) ----------------------------
+    def watchdog(self, now: float) -> None:
+        """On the drive's own clock: a lost master heartbeat takes the abort connection action; after
+        it, the drive runs its motor on its own until the action is done."""
+        if self.aborted:
+            if now - (self.last_sync or now) > MAX_STEP_S:
+                self._free_run(now)
+            return
+        if self.state is not State.OPERATION_ENABLED or self.silent or not self.s.watch:
+            return
+        consumer = self._stored(0x1016, 1)
+        limit_ms = consumer & 0xFFFF
+        if limit_ms and self.master_heard is not None and now - self.master_heard > limit_ms / 1000:
+            self._abort(now, f"heartbeat of node {consumer >> 16 & 0x7F} lost ({limit_ms} ms)", EMCY_HEARTBEAT)
+
+    def _abort(self, now: float, why: str, emcy: int) -> None:
+        action = self._stored(0x6007, 0)
+        self.emit("emulator.abort", f"node {self.node.id}: {why}; abort connection option {action}", level="warning")
+        self.aborted, self.master_heard, self.last_sync = True, None, now
+        if action == 1:
+            self.error_code = emcy
+            self.node.emcy.send(emcy, register=0x11)  # generic + communication
+            self._enter(State.FAULT)
+        elif action == 2:
+            self._enter(State.SWITCH_ON_DISABLED)
+        elif action == 3:
+            self._enter(State.QUICK_STOP_ACTIVE)
+        self.applied = self._torque()
+
+    def _free_run(self, now: float) -> None:
+        """The motor under the drive's own control, without SYNC: braking to a stop, then disabled."""
+        dt = min(now - self.last_sync, MAX_STEP_S)
+        self.last_sync = now
+        torque = self.applied / 1000.0 * self.s.rated_torque_mnm / 1000.0 * self.s.gear_ratio
+        self.motor.step(torque, dt, brake=self.state is State.QUICK_STOP_ACTIVE)
+        if self.state is State.QUICK_STOP_ACTIVE and abs(self.motor.omega) < STOPPED_OMEGA:
+            self._enter(State.SWITCH_ON_DISABLED)
+        self.applied = self._torque()
+        if self.state in (State.SWITCH_ON_DISABLED, State.FAULT):
+            self.aborted = False  # the action is done; a master that comes back starts the watch again
 
     def _state_machine(self) -> None:
         stopped = self.state is State.QUICK_STOP_ACTIVE and abs(self.motor.omega) < STOPPED_OMEGA
@@ -328,16 +389,30 @@ class DriveEmulator(Node):
             self.network.send_message(0x700 + node_id, b"\x00")  # boot-up
             self.drives.append(drive)
         self.network.subscribe(SYNC_ID, self._on_sync)
+        self.lock = threading.Lock()  # SYNC on the notifier's thread, the watchdogs on their own
+        self.done = threading.Event()
+        self.watcher = threading.Thread(target=self._watch, name="drive-watchdogs", daemon=True)
+        self.watcher.start()
+
+    def _watch(self) -> None:
+        while not self.done.wait(WATCHDOG_S):
+            now = time.monotonic()
+            with self.lock:
+                for drive in self.drives:
+                    drive.watchdog(now)
 
     def _emit(self, *args: Any, **kwargs: Any) -> None:
         self.emit(*args, **kwargs)  # late-bound: the runtime sets self.emit after build()
 
     def _on_sync(self, _can_id: int, _data: bytes, _ts: float) -> None:
         now = time.monotonic()
-        for drive in self.drives:
-            drive.on_sync(now)
+        with self.lock:
+            for drive in self.drives:
+                drive.on_sync(now)
 
     def close(self) -> None:
+        self.done.set()
+        self.watcher.join(timeout=1.0)
         for drive in self.drives:
             drive.node.nmt.stop_heartbeat()
         self.network.disconnect()

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+import can
 import canopen
 from canopen.emcy import EmcyError
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
@@ -41,11 +42,13 @@ if TYPE_CHECKING:
     from services.hwbridge.service import LinkEncoder, Settings
 
 NMT_START, NMT_PRE_OPERATIONAL = 0x01, 0x80
+log = logging.getLogger("holostep.hwbridge")
 NMT_OPERATIONAL_STATE = 5
 ENCODER_POSITION = 0x6004  # CiA 406 position value
 ENCODER_RESOLUTION = 0x6001  # CiA 406 measuring units per revolution
 CIA402_PROFILE = 402
 OBJECT_MISSING = 0x06020000  # SDO abort: object does not exist
+SUB_MISSING = 0x06090011  # SDO abort: subindex does not exist
 RPDO_CW_TORQUE = struct.Struct("<Hh")
 TPDO1_STATUS = struct.Struct("<Hhi")  # statusword, torque actual, velocity actual
 TPDO2_POSITION = struct.Struct("<i")
@@ -60,6 +63,10 @@ SYNCHRONOUS = 1  # transmission type: every SYNC
 COB_INVALID = 0x80000000  # CiA 301 PDO COB-ID bit 31: the PDO does not exist
 COB_NO_RTR = 0x40000000  # bit 30: no remote request allowed; the drive's to say, so it is kept as read
 MODE_CONFIRM_S = 0.5  # 0x6061 may follow 0x6060 a few cycles late
+CONSUMER_HEARTBEAT = 0x1016  # CiA 301: sub n = master node ID << 16 | consumer time, ms
+ABORT_CONNECTION = 0x6007  # CiA 402 abort connection option code
+ABORT_QUICK_STOP = 3
+NMT_STATE_OPERATIONAL = 0x05  # a heartbeat's state byte
 
 
 class BridgeError(NodeStartError):
@@ -131,6 +138,7 @@ class HwPlant:
         self.heartbeat_timeout = self.s.heartbeat_misses * self.s.heartbeat_ms / 1000.0
         self.lock = threading.Condition()
         self.network: canopen.Network | None = None
+        self.heartbeat: can.broadcastmanager.CyclicSendTaskABC | None = None
         self.syncs = 0
         self.stopped: str | None = None  # why every drive is held in quick stop
         self.faults: list[str] = []
@@ -142,6 +150,10 @@ class HwPlant:
         self.network = canopen.Network(open_bus(self.s.interface, self.s.channel, self.s.bitrate))
         self.network.NOTIFIER_CYCLE = 0.1  # stop within the runner's shutdown grace
         self.network.connect()
+        # the drives watch this heartbeat (0x1016): it stops with the process, however the process ends
+        self.heartbeat = self.network.send_periodic(
+            0x700 + self.s.master_id, bytes([NMT_STATE_OPERATIONAL]), self.s.heartbeat_ms / 1000.0
+        )
         for d in self.drives:
             d.node = self._remote(d.node_id)
             self.network.subscribe(TPDO1[2] + d.node_id, self._on_tpdo1(d))
@@ -207,8 +219,34 @@ class HwPlant:
         for comm, mapping, base, entries in (RPDO1, TPDO1, TPDO2):
             self._map_pdo(node, comm, mapping, base + d.node_id, [(i, 0, bits) for i, bits in entries], d.name)
         self._download(node, cia402.HEARTBEAT_TIME, 0, "<H", self.s.heartbeat_ms, d.name, verify=True)
+        self._watch_the_bridge(node, d.name)
         d.statusword = self._upload(node, cia402.STATUSWORD, 0, "<H", d.name)
         d.position = self._upload(node, cia402.POSITION_ACTUAL, 0, "<i", d.name)
+
+    def _watch_the_bridge(self, node: canopen.RemoteNode, name: str) -> None:
+        """Let the drive notice a dead bridge by itself: a heartbeat consumer for the bridge's heartbeat
+        and quick stop as the abort-connection action. Each is used only where the drive offers it
+        (read back, never assumed); one it lacks is a warning naming the risk. (An RPDO deadline,
+        0x1400.5, would also catch a bridge whose loop hangs while its heartbeat goes on; it waits
+        for the runner to own the plant's lifecycle, since today the drives are enabled seconds
+        before the first command: docs/hardware.md.)"""
+        consumer_ms = round(self.heartbeat_timeout * 1000)
+        wanted = (
+            (CONSUMER_HEARTBEAT, 1, "<I", self.s.master_id << 16 | consumer_ms, "heartbeat consumer (0x1016)"),
+            (ABORT_CONNECTION, 0, "<h", ABORT_QUICK_STOP, "abort connection option (0x6007)"),
+        )
+        for index, sub, fmt, value, what in wanted:
+            try:
+                node.sdo.download(index, sub, struct.pack(fmt, value))
+            except SdoAbortedError as exc:
+                if exc.code not in (OBJECT_MISSING, SUB_MISSING):
+                    raise BridgeError(f"{name}: writing 0x{index:04X}.{sub} = {value}: {exc}") from None
+                log.warning("%s has no %s: it keeps its last command if the bridge dies", name, what)
+                continue
+            except SdoCommunicationError as exc:
+                raise BridgeError(f"{name}: writing 0x{index:04X}.{sub} = {value}: {exc}") from None
+            if (got := self._upload(node, index, sub, fmt, name)) != value:
+                raise BridgeError(f"{name}: wrote 0x{index:04X}.{sub} = {value}, the drive reads back {got}")
 
     def _configure_encoder(self, node: canopen.RemoteNode, e: EncoderLink) -> None:
         name = f"link encoder node {e.config.node_id}"
@@ -520,5 +558,7 @@ class HwPlant:
             self._sync()
         for d in self.drives:
             self._nmt(NMT_PRE_OPERATIONAL, d.node_id)
+        if self.heartbeat is not None:
+            self.heartbeat.stop()
         self.network.disconnect()
         self.network = None

@@ -39,7 +39,10 @@ class Settings(BaseModel):
     gear_ratio: float = Field(20.0, gt=0, description="motor revolutions per wheel revolution")
     polarity: list[Literal[1, -1]] | None = Field(None, description="per wheel; -1 for a drive mounted mirror-wise")
     heartbeat_ms: int = Field(50, ge=10, le=10000, description="0x1017 written to every drive")
-    heartbeat_misses: float = Field(3.0, ge=1.5, description="silence of this many heartbeat periods is a fault")
+    heartbeat_misses: float = Field(
+        3.0, ge=1.5, description="silence of this many heartbeat periods is a fault, on either side"
+    )
+    master_id: int = Field(127, ge=1, le=127, description="the node ID of the bridge's own heartbeat (0x700 + ID)")
     pdo_misses: int = Field(10, ge=2, description="consecutive SYNCs without a drive's TPDOs that make a fault")
     tpdo_wait: float = Field(0.5, ge=0, lt=1, description="control periods read() waits for this SYNC's TPDOs")
     command_max_age_periods: float = Field(3.0, gt=0, description="realtime deadman: command age, control periods")
@@ -71,9 +74,12 @@ def check(compose) -> None:
         raise ValueError(
             f"{where}.link_encoders: {len(s.link_encoders)} given, the vehicle has {len(vehicle.links)} links"
         )
-    every = ids + [e.node_id for e in s.link_encoders or []]
+    every = ids + [e.node_id for e in s.link_encoders or []] + [s.master_id]
     if any(not 1 <= i <= 127 for i in every) or len(set(every)) != len(every):
-        raise ValueError(f"{where}.node_ids: node IDs must be distinct and in 1..127 (given: {every})")
+        raise ValueError(
+            f"{where}.node_ids: node IDs (the drives', the encoders', master_id) must be distinct and in 1..127 "
+            f"(given: {every})"
+        )
     if s.heartbeat_misses * s.heartbeat_ms / 1000.0 <= 1.0 / compose.rates.control_hz:
         raise ValueError(f"{where}.heartbeat_ms: the heartbeat timeout must be longer than a control period")
 
