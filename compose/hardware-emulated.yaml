@@ -15,7 +15,7 @@ services:
     module: services.recorder.service
   drives:     # the emulated drives: one process hosting node IDs 1..7 (the bridge's node_ids)
     module: services.hwbridge.emulator
-    settings: {realtime_priority: 20}
+    settings: {realtime_priority: 20, inertia: 0.017}  # loaded: each wheel carries a seventh of the body
   hwbridge:
     module: services.hwbridge.service
     settings:

@@ -281,6 +281,14 @@ def axle_directions(vehicle: Vehicle, link_angles: Sequence[float] | None = None
     return out  # type: ignore[return-value]
 
 
+def wheel_inertia(vehicle: Vehicle, wheel: int) -> tuple[float, float]:
+    """(free, loaded) inertia at wheel i's shaft, kg m^2: the wheel as a disc plus the motor's reflected
+    rotor, in the air; and with a wheel's share of the whole vehicle's mass at its rim, on the ground."""
+    w = vehicle.wheels[wheel]
+    free = 0.5 * w.mass * w.radius**2 + vehicle.motor.rotor_inertia
+    return free, free + vehicle.total_mass / len(vehicle.wheels) * w.radius**2
+
+
 def flat_wheel_speeds(vehicle: Vehicle, vx: float, vy: float, wz: float) -> list[float]:
     """Rim speed references (m/s) on flat floor: v_i = d_i . (v + w x r_i) at the design pose."""
     out = []

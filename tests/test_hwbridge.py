@@ -247,6 +247,32 @@ def test_a_drive_without_the_watch_objects_is_a_warning_that_names_the_risk(tmp_
     assert "run finished (ok)" in out
 
 
+def _tracking(run_dir: Path) -> list[tuple[float, float]]:
+    """Per wheel: mean |v - v_ref| over mean |v_ref| while cruising, and the largest |tau|."""
+    rec = read(run_dir / "recording.rrd")
+    out = []
+    for i in range(7):
+        v, ref, tau = (rec.scalar(f"/wheels/{i}/{leaf}") for leaf in ("v", "v_ref", "tau"))
+        cruise = [k for k in set(v) & set(ref) if 1.0 <= ref[k][0] <= 3.5 and abs(ref[k][1]) > 0.05]
+        assert len(cruise) > 100, f"wheel {i}: only {len(cruise)} cruise ticks"
+        error = sum(abs(v[k][1] - ref[k][1]) for k in cruise) / sum(abs(ref[k][1]) for k in cruise)
+        out.append((error, max(abs(x) for _, x in tau.values())))
+    return out
+
+
+@pytest.mark.slow
+def test_wheels_in_the_air_track_without_hitting_the_torque_limit_in_bring_up_mode(tmp_path, reap):
+    """The emulated wheels turn freely (the free wheel's inertia): the loaded gains ring at the
+    torque limit; drive.wheels_in_the_air scales them for the free wheel and the loop tracks."""
+    limit = 3.5  # the default vehicle's motor
+    free = ("supervisor.duration_s=4", "drives.inertia=0.0033")
+    _run(tmp_path / "air", reap, *free, "drive.wheels_in_the_air=true", "hwbridge.channel=239.74.163.218")
+    for i, (error, peak) in enumerate(_tracking(tmp_path / "air")):
+        assert error < 0.10 and peak < limit, f"wheel {i}: error {100 * error:.1f} %, peak torque {peak:.2f} N m"
+    _run(tmp_path / "loaded-gains", reap, *free, "hwbridge.channel=239.74.163.219")
+    assert any(peak >= limit for _, peak in _tracking(tmp_path / "loaded-gains")), "the control did not ring"
+
+
 def _faulted_run(run_dir, inject: str, channel: str):
     procs: list = []
     try:

@@ -8,7 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.messages import SlipEstimate, WheelCommand, WheelReferences, WheelStates
 from services.drive.controller import ControllerSettings, WheelController
-from services.vehicle import load_vehicle
+from services.vehicle import load_vehicle, wheel_inertia
 from stack.node import Input, Node, NodeContext, Output
 
 
@@ -28,6 +28,11 @@ class Settings(BaseModel):
         "demand",
         description="the tau_i reported to the estimator: the loop's torque demand, or the plant's measured load",
     )
+    wheels_in_the_air: bool = Field(
+        False,
+        description="bring-up with the wheels off the ground: kp and ki scaled by the free wheel's inertia over "
+        "the loaded one (services.vehicle.wheel_inertia), so the loop keeps its bandwidth instead of ringing",
+    )
 
 
 class DriveAgent(Node):
@@ -40,7 +45,10 @@ class DriveAgent(Node):
         self.radius = vehicle.wheels[self.wheel].radius
         dt = 1.0 / ctx.compose.rates.control_hz
         limit = s.torque_limit if s.torque_limit is not None else vehicle.motor.torque_limit
-        self.controller = WheelController(ControllerSettings(kp=s.kp, ki=s.ki, torque_limit=limit), dt)
+        free, loaded = wheel_inertia(vehicle, self.wheel)
+        scale = free / loaded if s.wheels_in_the_air else 1.0
+        gains = ControllerSettings(kp=scale * s.kp, ki=scale * s.ki, torque_limit=limit)
+        self.controller = WheelController(gains, dt)
         age = s.max_age_periods * dt
         self.inputs = [
             Input("state", WheelStates, "wheels/state", trigger=True, max_age=age),

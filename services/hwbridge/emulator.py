@@ -69,7 +69,12 @@ class Settings(BaseModel):
     max_torque_permille: int = Field(1200, gt=0, le=32767, description="0x6072: torque limit, per mille of rated")
     encoder_increments: int = Field(4096, gt=0, description="0x608F.1, per motor revolution")
     gear_ratio: float = Field(20.0, gt=0, description="motor revolutions per wheel revolution")
-    inertia: float = Field(0.015, gt=0, description="kg m^2 at the wheel: rotor, wheel and a seventh of the body")
+    inertia: float = Field(
+        0.0033,
+        gt=0,
+        description="kg m^2 at the wheel: the free wheel, wheel and rotor (services.vehicle.wheel_inertia); "
+        "on the ground a seventh of the body adds to it (loaded: 0.017)",
+    )
     damping: float = Field(0.05, ge=0, description="N m s/rad at the wheel: rolling and bearing losses")
     friction: float = Field(0.05, ge=0, description="N m at the wheel: Coulomb friction")
     supported_modes: list[int] = Field(
