@@ -94,7 +94,8 @@ def goals_md(result: dict[str, Any]) -> list[str]:
 
 def write_report(out: Path, result: dict[str, Any], figures: dict[str, dict[str, Any] | None]) -> None:
     plt = pyplot()
-    pngs = [_curves(plt, out, result), _fig3(plt, out, figures), _fig4(plt, out, figures)]
+    picked = _pick(result, figures)
+    pngs = [_curves(plt, out, result), _fig3(plt, out, picked), _fig4(plt, out, picked)]
     reg = result["regime"]
     lines = [
         "# The paper's experiment: P(climb | h) per method",
@@ -146,13 +147,14 @@ def _curves(plt: Any, out: Path, result: dict[str, Any]) -> Path:
     return save(fig, out / "climb_probability.png")
 
 
-def _pick(figures: dict[str, dict[str, Any] | None]) -> list[tuple[str, dict[str, Any]]]:
-    keep = [m for m in ("standard", "literal", "proposed", "perwheel") if figures.get(m)]
+def _pick(result: dict[str, Any], figures: dict[str, dict[str, Any] | None]) -> list[tuple[str, dict[str, Any]]]:
+    """The standard, the method with the highest h50, and the paper's method as printed and as we condition it."""
+    best = max(result["methods"], key=lambda m: result["methods"][m]["h50_m"])
+    keep = dict.fromkeys(m for m in ("standard", best, "literal", "proposed") if figures.get(m))
     return [(m, figures[m]["figure"]) for m in keep]
 
 
-def _fig3(plt: Any, out: Path, figures: dict[str, dict[str, Any] | None]) -> Path | None:
-    picked = _pick(figures)
+def _fig3(plt: Any, out: Path, picked: list[tuple[str, dict[str, Any]]]) -> Path | None:
     if not picked:
         return None
     fig, axes = plt.subplots(len(picked), 1, figsize=(9, 2.4 * len(picked)), sharex=True, squeeze=False)
@@ -168,8 +170,7 @@ def _fig3(plt: Any, out: Path, figures: dict[str, dict[str, Any] | None]) -> Pat
     return save(fig, out / "fig3_slip.png")
 
 
-def _fig4(plt: Any, out: Path, figures: dict[str, dict[str, Any] | None]) -> Path | None:
-    picked = _pick(figures)
+def _fig4(plt: Any, out: Path, picked: list[tuple[str, dict[str, Any]]]) -> Path | None:
     if not picked:
         return None
     fig, ax = plt.subplots(figsize=(9, 3.5))
