@@ -39,9 +39,16 @@ def variant(base: dict[str, Any], vehicle: Vehicle, ratio: float, scale: float) 
 
 
 def h50_of(runner: Runner, compose_file: Path, vehicle_file: Path, out: Path) -> tuple[float, tuple[float, float]]:
+    """The standard's h50 over HEIGHTS; +inf (-inf) when every trial climbed (failed), since no fit
+    then places it: it lies beyond the heights tried."""
     jobs = [job_for(compose_file, vehicle_file, Trial("standard", h, s), out) for h in HEIGHTS for s in SEEDS]
     results = runner.run(jobs, f"calibrate {vehicle_file.stem}")
-    fit = climbability([r["trial"]["height"] for r in results], [r["climbed"] for r in results])
+    climbed = [r["climbed"] for r in results]
+    if all(climbed):
+        return math.inf, (max(HEIGHTS), math.inf)
+    if not any(climbed):
+        return -math.inf, (-math.inf, min(HEIGHTS))
+    fit = climbability([r["trial"]["height"] for r in results], climbed)
     return fit.h50, fit.h50_ci
 
 
@@ -66,8 +73,15 @@ def calibrate(
             data["name"] = target_file.stem
             target_file.write_text(_header(base_file, ratio, scale) + yaml.safe_dump(data, sort_keys=False))
             h50, ci = h50_of(runner, compose_file, target_file, out)
+            finite = math.isfinite(h50)
             rounds.append(
-                {"scale": scale, "h50_m": h50, "h50_ci_m": list(ci), "vehicle": data["friction"] | data["motor"]}
+                {
+                    "scale": scale,
+                    "h50_m": h50 if finite else None,
+                    "h50_ci_m": [c if math.isfinite(c) else None for c in ci],
+                    "beyond": None if finite else ("above" if h50 > 0 else "below"),
+                    "vehicle": data["friction"] | data["motor"],
+                }
             )
             if abs(h50 - TARGET) <= TOLERANCE:
                 break
@@ -82,7 +96,7 @@ def calibrate(
         "ratio": ratio,
         "file": str(target_file),
         "rounds": rounds,
-        "calibrated": abs(rounds[-1]["h50_m"] - TARGET) <= TOLERANCE,
+        "calibrated": rounds[-1]["h50_m"] is not None and abs(rounds[-1]["h50_m"] - TARGET) <= TOLERANCE,
     }
 
 
