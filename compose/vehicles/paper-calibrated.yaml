@@ -1,6 +1,7 @@
-# The default vehicle calibrated to the paper's prototype: the standard controller's highest step
-# near 125 mm (docs/vehicle.md, Calibration). Used by compose/paper.yaml and `holostep experiment
-# paper`; differs from default.yaml only in the lines marked "calibrated".
+# The base of the regime family (docs/vehicle.md, The regime family): the default vehicle with the
+# issue-6 calibration (lines marked "calibrated"), made under the contact model before session 5.
+# `holostep experiment calibrate --ratio R` scales its grip and torque into a vehicle of regime R;
+# compose/paper.yaml uses the friction-limited one, paper-friction-limited.yaml.
 # Frames: body x forward, y left, z up, origin at the body's centre of mass.
 # Link angles are positive when the link tip rises relative to the body.
 name: holostep-paper-calibrated
