@@ -118,6 +118,12 @@ def write_report(out: Path, result: dict[str, Any], figures: dict[str, dict[str,
         "The paper: standard 125 mm (0.95 D), peaks near 100 %; proposed 182 mm (1.38 D), peak 68 %, overall 37 %.",
         "",
         *goals_md(result),
+        "## The regime family",
+        "",
+        f"This vehicle's tau_max / (mu N r) at the face is {reg['tau_max_over_mu_n_r']:.2f}. The other members of "
+        "the family, their calibration (`holostep experiment calibrate`) and what it found are in "
+        "docs/vehicle.md, The regime family; `--vehicle FILE` runs this experiment on any of them.",
+        "",
         "## Methods",
         "",
         *[f"- `{m}`: {r['about']} (`{' '.join(r['sets'])}`)" for m, r in result["methods"].items()],
