@@ -281,12 +281,17 @@ def axle_directions(vehicle: Vehicle, link_angles: Sequence[float] | None = None
     return out  # type: ignore[return-value]
 
 
+def wheel_share(vehicle: Vehicle) -> float:
+    """One wheel's static share of the vehicle's weight, N."""
+    return vehicle.total_mass * 9.81 / len(vehicle.wheels)
+
+
 def wheel_inertia(vehicle: Vehicle, wheel: int) -> tuple[float, float]:
     """(free, loaded) inertia at wheel i's shaft, kg m^2: the wheel as a disc plus the motor's reflected
     rotor, in the air; and with a wheel's share of the whole vehicle's mass at its rim, on the ground."""
     w = vehicle.wheels[wheel]
     free = 0.5 * w.mass * w.radius**2 + vehicle.motor.rotor_inertia
-    return free, free + vehicle.total_mass / len(vehicle.wheels) * w.radius**2
+    return free, free + wheel_share(vehicle) / 9.81 * w.radius**2
 
 
 def flat_wheel_speeds(vehicle: Vehicle, vx: float, vy: float, wz: float) -> list[float]:

@@ -44,6 +44,7 @@ COMPOSE_CASES = [
     ("bad-twist", lambda: _set(STEP, "services.supervisor.settings.twist", [0.1, 0.2]), "twist"),
     ("bad-scene-kind", lambda: _set(STEP, "scene.kind", "stairs"), "scene.kind"),
     ("step-too-high", lambda: _set(STEP, "scene.step_height", 2.0), "scene.step_height"),
+    ("edge-above-step", lambda: _set(_set(STEP, "scene.step_height", 0.03), "scene.edge_radius", 0.04), "edge_radius"),
     ("bad-restart", lambda: _set(STEP, "services.sim.restart", {"policy": "always"}), "restart.policy"),
     (
         "restartable-supervisor",

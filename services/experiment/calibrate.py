@@ -19,7 +19,7 @@ import yaml
 from services.experiment.cluster import Runner
 from services.experiment.stats import climbability
 from services.experiment.trials import Trial, job_for
-from services.vehicle import Vehicle, load_vehicle
+from services.vehicle import Vehicle, load_vehicle, wheel_share
 
 TARGET, TOLERANCE = 0.125, 0.005
 HEIGHTS = tuple(round(0.095 + 0.01 * k, 3) for k in range(7))  # 95 ... 155 mm
@@ -33,8 +33,7 @@ def variant(base: dict[str, Any], vehicle: Vehicle, ratio: float, scale: float) 
     fr = data["friction"]
     fr["peak_mu"] = round(vehicle.friction.peak_mu * scale, 4)
     fr["sliding_mu"] = round(vehicle.friction.sliding_mu * scale, 4)
-    share = vehicle.total_mass * 9.81 / len(vehicle.wheels)
-    data["motor"]["torque_limit"] = round(ratio * fr["peak_mu"] * share * vehicle.wheels[0].radius, 4)
+    data["motor"]["torque_limit"] = round(ratio * fr["peak_mu"] * wheel_share(vehicle) * vehicle.wheels[0].radius, 4)
     return data
 
 

@@ -26,7 +26,7 @@ import pybullet as pb
 from services.sim.contact import friction_coefficient
 from services.sim.wheel_contact import cross, dot, probe, set_friction
 from services.sim.world import configure_engine
-from services.vehicle import Vehicle
+from services.vehicle import Vehicle, wheel_inertia, wheel_share
 
 SLIPS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 PHYSICS_HZ = 1000
@@ -37,12 +37,8 @@ BREAKAWAY_SLIP = 0.002  # the wheel still rolls below this
 HOLD = 1e4  # N or N m: velocity motors strong enough that the contact cannot slow them
 # (surface normal pointing at the wheel, travel direction): the floor rolls along x, the face up z
 SURFACES = {"floor": ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0)), "face": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))}
-
-
-def wheel_share(vehicle: Vehicle) -> float:
-    """The normal load of the rig on both surfaces: one wheel's static share of the vehicle's weight
-    (Bullet adds a roughly constant 0.5 N to sliding friction, so the load sets the relative error)."""
-    return vehicle.total_mass * 9.81 / len(vehicle.wheels)
+# The load on both surfaces is one wheel's static share of the weight (services.vehicle.wheel_share):
+# Bullet adds a roughly constant 0.5 N to sliding friction, so the load sets the relative error.
 
 
 RIG = """<robot name="drawbar">
@@ -75,7 +71,7 @@ class Point:
 def _rig(client: int, vehicle: Vehicle, normal: tuple[float, ...], travel: tuple[float, ...]) -> int:
     """The rig with its wheel centre at the origin and the surface one radius away along -normal."""
     w = vehicle.wheels[0]
-    i_spin = 0.5 * w.mass * w.radius**2 + vehicle.motor.rotor_inertia  # as services.sim.multibody adds it
+    i_spin = wheel_inertia(vehicle, 0)[0]
     urdf = RIG.format(
         inertia=INERTIA, mass=w.mass, r=w.radius, width=w.width, i_spin=i_spin, i_d=i_spin,
         t=" ".join(map(str, travel)), n=" ".join(map(str, normal)),

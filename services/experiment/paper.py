@@ -2,7 +2,7 @@
 
 For each method: a coarse scan (30 mm apart, a few seeds) finds where climbs turn into failures,
 then a 10 mm grid around that transition is run with `seeds` fresh seeded starts per height (the
-calibration used seeds 1-99; these start at JUDGE_SEED). P(climb | h) is fitted by logistic
+calibration uses seeds 1-8; these start at JUDGE_SEED). P(climb | h) is fitted by logistic
 regression and h50, the height climbed with probability 0.5, gets a 95 % bootstrap interval
 (services.experiment.stats). Every method also runs the same seeds on the 125 mm step, for the
 paper's slip figures (filtered, services.recorder.slip_metrics) and for exact paired tests
@@ -25,7 +25,7 @@ from services.experiment.cluster import Runner
 from services.experiment.methods import METHODS
 from services.experiment.stats import climbability, mcnemar_exact, rate_ci
 from services.experiment.trials import Trial, job_for
-from services.vehicle import load_vehicle
+from services.vehicle import load_vehicle, wheel_share
 from stack.compose import load
 
 PAPER = {
@@ -34,7 +34,7 @@ PAPER = {
 }
 WHEEL_DIAMETER_M = 0.132
 SLIP_HEIGHT = 0.125
-JUDGE_SEED = 1000  # fresh seeds for judging; calibration used 1-99
+JUDGE_SEED = 1000  # fresh seeds for judging; calibration uses services.experiment.calibrate.SEEDS (1-8)
 COARSE = tuple(round(0.065 + 0.03 * k, 3) for k in range(7))  # 65 ... 245 mm
 FINE_STEP = 0.010
 FINE_HALF = 1  # heights either side of the transition
@@ -227,7 +227,7 @@ def regime(vehicle) -> dict[str, float]:
     limits the climb), below 1 the motor stalls first (torque limits it). N is one wheel's static
     share of the weight, the load a front wheel presses on the face with at most."""
     w = vehicle.wheels[0]
-    share = vehicle.total_mass * 9.81 / len(vehicle.wheels)
+    share = wheel_share(vehicle)
     ratio = vehicle.motor.torque_limit / (vehicle.friction.peak_mu * share * w.radius)
     return {"tau_max_over_mu_n_r": ratio, "wheel_share_n": share}
 

@@ -22,9 +22,11 @@ def ring_down_s(t: Sequence[float], pitch: Sequence[float], up_s: float, until_s
     FRACTION of it, looked at up to `until_s`; inf if it never does in that window."""
     tt, rate = np.asarray(t, dtype=float), np.gradient(np.asarray(pitch, dtype=float), np.asarray(t, dtype=float))
     near = np.flatnonzero(np.abs(tt - up_s) <= SEARCH_S)
+    if not len(near):
+        return float("inf")  # nothing recorded near the moment: nothing can be said to have settled
     i0 = near[np.argmax(np.abs(rate[near]))]
     after = np.flatnonzero((tt >= tt[i0]) & (tt <= until_s))
     loud = after[np.abs(rate[after]) >= FRACTION * abs(rate[i0])]
-    if loud[-1] == after[-1]:
+    if not len(after) or loud[-1] == after[-1]:
         return float("inf")  # still swinging when the window closes
     return float(tt[loud[-1]] - tt[i0])

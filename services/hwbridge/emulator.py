@@ -266,6 +266,8 @@ class EmulatedDrive:
             self.write(index, sub, value)
         self.pending.clear()
         self._state_machine()
+        if self.aborted and self.state is not State.QUICK_STOP_ACTIVE:
+            self.aborted = False  # the master's SYNC carried the state on: watch it again
         self.applied = self._torque()
 
     # ---- watching the master (CiA 301 heartbeat consumer, CiA 402 0x6007) ----------------------------

@@ -80,6 +80,8 @@ def check(compose) -> None:
             f"{where}.node_ids: node IDs (the drives', the encoders', master_id) must be distinct and in 1..127 "
             f"(given: {every})"
         )
+    if s.heartbeat_misses * s.heartbeat_ms > 0xFFFF:
+        raise ValueError(f"{where}.heartbeat_ms: heartbeat_misses x heartbeat_ms must fit 0x1016's 16 bits (65535 ms)")
     if s.heartbeat_misses * s.heartbeat_ms / 1000.0 <= 1.0 / compose.rates.control_hz:
         raise ValueError(f"{where}.heartbeat_ms: the heartbeat timeout must be longer than a control period")
 

@@ -66,7 +66,7 @@ def _figures(slip: np.ndarray, counted: np.ndarray, wheels: list[WheelInfo], dt:
         return float(np.nanmax(part)) if np.isfinite(part).any() else None
 
     groups = sorted({w.group for w in wheels}, key=[w.group for w in wheels].index)
-    above = np.nan_to_num(smooth, nan=0.0) > peak_slip
+    above = np.abs(np.nan_to_num(smooth, nan=0.0)) > peak_slip  # the curve ignores the sign
     return {
         "peak_contact": peak(list(range(len(wheels)))),
         "mean_abs": float(np.abs(slip[counted]).mean()) if counted.any() else None,

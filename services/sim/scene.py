@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 STEP_WIDTH = 4.0  # m, across the path: far wider than the vehicle and any yaw drift
 STEP_DEPTH = 3.0  # m, along the path: the whole vehicle fits on top
@@ -38,6 +38,12 @@ class Scene(BaseModel):
     edge_friction: Annotated[float, Field(gt=0)] = 1.0  # the rounded edge between them
     edge_radius: Annotated[float, Field(ge=0, le=0.05)] = 0.005  # m: a cast concrete step's arris
     start: StartPerturbation = StartPerturbation()
+
+    @model_validator(mode="after")
+    def _edge_fits(self) -> Scene:
+        if self.kind == "step" and self.edge_radius >= self.step_height:
+            raise ValueError(f"edge_radius ({self.edge_radius:g} m) must be below step_height ({self.step_height:g} m)")
+        return self
 
     def start_offset(self, seed: int | None = None) -> tuple[float, float, float]:
         """(dx, dy, yaw) drawn from the perturbation; `seed` overrides the scene's."""
