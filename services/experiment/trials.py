@@ -46,7 +46,6 @@ class Trial:
             f"scene.step_height={self.height}",
             f"scene.direction={self.direction}",
             f"seed={self.seed}",
-            f"scene.start.seed={self.seed}",
             f"scene.start.position_sigma={START_POSITION_SIGMA}",
             f"scene.start.yaw_sigma={START_YAW_SIGMA}",
             f"supervisor.time_limit_s={TIME_LIMIT_S}",
