@@ -6,6 +6,7 @@ rates: {control_hz: 200, physics_hz: 1000}
 vehicle: vehicles/default.yaml
 scene:
   kind: flat
+dataflow: services.dataflow  # every key declared once (docs/runtime.md, The dataflow)
 services:
   recorder:
     module: services.recorder.service

@@ -19,6 +19,7 @@ rates: {control_hz: 200, physics_hz: 1000}
 vehicle: vehicles/default.yaml
 scene:
   kind: flat
+dataflow: services.dataflow  # every key declared once (docs/runtime.md, The dataflow)
 services:
   recorder:   # listed first: started first, stopped last, so it sees everything
     module: services.recorder.service

@@ -19,6 +19,7 @@ import threading
 from typing import Any
 
 from schemas.messages import BodyState, EStop, SupervisorStatus, WheelCommand, WheelStates
+from services import dataflow as df
 from services.plant import Plant
 from stack.node import EventBudget, Input, Node, NodeContext, Output
 
@@ -41,29 +42,30 @@ class PlantNode(Node):
         self.clamped = 0  # commands clamped or zeroed so far
         self.faulted = False  # a lockstep timeout latched zero torque
         self.inputs = [
-            Input(
-                "commands",
-                WheelCommand,
-                "wheel/*/command",
-                delay=1,
-                count=n_wheels,
-                max_age=command_max_age,
-                partial=True,
-            )
+            Input.of(
+                df.FLOW, df.WHEEL_COMMAND, df.PLANT, "commands", count=n_wheels, max_age=command_max_age, partial=True
+            ),
+            Input.of(df.FLOW, df.ESTOP, df.PLANT, "estop"),
+            Input.of(df.FLOW, df.SUPERVISOR_STATUS, df.PLANT, "status"),
         ]
-        self.inputs.append(Input("estop", EStop, "estop", waited=False, operator=True))
-        self.inputs.append(Input("status", SupervisorStatus, "supervisor/status", waited=False))
         self.estopped = False
         self.watches_liveliness = True
         self.held: str | None = None  # why torque is held at zero after a lost node
         self.seen_fault = False  # the supervisor has reported it since: its next drive is a resume
         self.outputs = [
-            Output("state", WheelStates, "wheels/state"),
-            Output("body", BodyState, "body/state"),
+            Output.of(df.WHEEL_STATES, "state"),
+            Output.of(df.BODY_STATE, "body"),
         ]
         self._hold = threading.Lock()  # on_liveliness comes on a Zenoh thread, steps on the loop's
-        plant.configure()
-        plant.activate()
+
+    def configure(self) -> None:
+        self.plant.configure()
+
+    def activate(self) -> None:
+        self.plant.activate()
+
+    def deactivate(self) -> None:
+        self.plant.deactivate()
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
         estop: EStop | None = inputs["estop"]
@@ -158,6 +160,3 @@ class PlantNode(Node):
             stop(reason)
         self.emit("plant.zero_torque", f"latched zero torque: {reason}", level="error", tick=tick)
         return {}
-
-    def close(self) -> None:
-        self.plant.deactivate()

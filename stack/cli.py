@@ -7,6 +7,7 @@ exit code 2; only bugs show a traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -34,6 +35,20 @@ def cmd_up(args: argparse.Namespace) -> int:
     certs = Path(args.certs).resolve() if getattr(args, "certs", None) else None
     hosts.check(compose, host, certs)
     return Launcher(compose, _run_dir(args.run_dir, compose.name), host=host, certs=certs).run()
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    from stack import graph_view
+    from stack.compose import process_graph
+
+    g = process_graph(load(args.file, args.set or []))
+    if args.png:
+        graph_view.draw(g, Path(args.png), title=Path(args.file).name)
+    if args.json:
+        print(json.dumps(g.as_json(), indent=2))
+    else:
+        print(graph_view.text(g))
+    return 0
 
 
 def cmd_certs(args: argparse.Namespace) -> int:
@@ -306,6 +321,13 @@ def parser() -> argparse.ArgumentParser:
     up.add_argument("--host", help="start only this host's services (compose router.hosts) and meet the others")
     up.add_argument("--certs", help="holostep certs directory: TLS with mTLS between hosts under --secure")
     up.set_defaults(func=cmd_up)
+
+    graph_p = sub.add_parser("graph", help="the process set's nodes and edges, from its declared dataflow")
+    graph_p.add_argument("file", help="compose file")
+    graph_p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field, as for up")
+    graph_p.add_argument("--json", action="store_true", help="one JSON object: nodes and edges")
+    graph_p.add_argument("--png", metavar="OUT", help="draw it, producers left of their consumers")
+    graph_p.set_defaults(func=cmd_graph)
 
     run = sub.add_parser("run", help="run a compose file; --inprocess composes every node in one process")
     launch_args(run)

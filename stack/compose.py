@@ -16,6 +16,8 @@ import pydantic
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
+from stack import dataflow
+
 
 class ComposeError(Exception):
     """User mistakes in a compose file or a --set: one line each, every one found, exit 2, no traceback."""
@@ -95,6 +97,9 @@ class Compose(Strict):
     timeouts: Timeouts = Field(default_factory=Timeouts)
     vehicle: str | None = Field(None, description="vehicle file, relative to the compose file")
     scene: dict[str, Any] = Field(default_factory=dict)
+    dataflow: str | None = Field(
+        None, description="module whose FLOW declares every key (stack.dataflow): producers are checked, graph drawn"
+    )
     services: dict[str, Service] = Field(min_length=1)
     source: str = Field("", description="the file this was loaded from (set by the loader)")
 
@@ -176,12 +181,14 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
         vehicle = (path.parent / compose.vehicle).resolve()
         compose = compose.model_copy(update={"vehicle": str(vehicle)})
     problems: list[str] = []  # every service is checked, so one run of the command shows every mistake
+    roles: dict[str, tuple[str | None, int]] = {}
     for name, svc in compose.services.items():
         try:
             module = service_module(path, name, svc)
         except ComposeError as exc:
             problems.append(str(exc))
             continue
+        roles[name] = (getattr(module, "ROLE", None), svc.replicas)
         try:
             module.Settings.model_validate(svc.settings)
         except pydantic.ValidationError as exc:
@@ -193,9 +200,33 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
                 check(compose)
             except ValueError as exc:
                 problems += [f"{path}: {line}" for line in str(exc).splitlines()]
+    if compose.dataflow is not None and len(roles) == len(compose.services):
+        problems += [f"{path}: {line}" for line in flow_problems(compose.dataflow, roles)]
     if problems:
         raise ComposeError("\n".join(dict.fromkeys(problems)))  # a check two services share says it once
     return compose
+
+
+def flow_problems(module: str, roles: dict[str, tuple[str | None, int]]) -> list[str]:
+    """What the declared dataflow says is wrong with this set: an unknown role, a consumer without a producer."""
+    try:
+        flow = dataflow.load_flow(module)
+    except (ImportError, ValueError) as exc:
+        return [f"dataflow: {exc}"]
+    known = flow.roles()
+    wrong = [f"services.{n}: role {r!r} is not in {module}" for n, (r, _) in roles.items() if r and r not in known]
+    return [*wrong, *dataflow.graph(flow, roles).missing]
+
+
+def process_graph(compose: Compose) -> dataflow.Graph:
+    """The loaded set's nodes and edges from its declared dataflow (load has checked both exist)."""
+    if compose.dataflow is None:
+        raise ComposeError(f"{compose.source}: no dataflow declared (add `dataflow: services.dataflow`)")
+    roles = {
+        name: (getattr(importlib.import_module(svc.module), "ROLE", None), svc.replicas)
+        for name, svc in compose.services.items()
+    }
+    return dataflow.graph(dataflow.load_flow(compose.dataflow), roles)
 
 
 def service_module(path: Path, name: str, svc: Service) -> ModuleType:

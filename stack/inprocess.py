@@ -100,19 +100,23 @@ def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None 
     for slot in slots:
         slot.node.emit = bus.emitter(slot.node.ctx.node_id)
     steppers = [s for s in slots if s.node.inputs or s.node.outputs]
-    bus.deliver(
-        keys.RUN_START,
-        RunInfo(
-            run=compose.name,
-            robot=compose.robot_name,
-            mode=compose.mode,
-            seed=compose.seed,
-            control_hz=compose.rates.control_hz,
-            nodes=[n for _, _, n in compose.node_ids()],
-        ),
-    )
     ticks = 0
     try:
+        for slot in slots:  # the lifecycle in the distributed run's order (stack.worker, stack.runner)
+            slot.node.configure()
+        bus.deliver(
+            keys.RUN_START,
+            RunInfo(
+                run=compose.name,
+                robot=compose.robot_name,
+                mode=compose.mode,
+                seed=compose.seed,
+                control_hz=compose.rates.control_hz,
+                nodes=[n for _, _, n in compose.node_ids()],
+            ),
+        )
+        for slot in steppers:
+            slot.node.activate()
         while bus.finished is None:
             stepped = False
             for slot in steppers:
@@ -129,6 +133,7 @@ def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None 
             ticks = low
     finally:
         for slot in slots:
+            slot.node.deactivate()
             slot.node.close()
     ok = bool(bus.finished.data.get("ok", True)) and not any(e.level == "critical" for e in bus.events)
     return InprocessResult(ok=ok, ticks=ticks, events=bus.events, finished=bus.finished)

@@ -17,6 +17,7 @@ from pydantic import BaseModel
 
 from schemas.base import Message
 from schemas.messages import Event
+from stack.dataflow import OPERATOR, Dataflow, Topic
 
 Outputs = dict[str, Message]
 EmitEvent = Callable[..., None]
@@ -51,6 +52,16 @@ class Input:
     partial: bool = False
     operator: bool = False  # put by a person's tool (e-stop, resume), never by a node: --secure's operator user
 
+    @classmethod
+    def of(cls, flow: Dataflow, topic: Topic, consumer: str, name: str, **runtime: Any) -> Input:
+        """The input of a declared edge: key, type, delay and whether a person puts it come from the
+        declaration; `runtime` takes what only the running node knows (trigger, count, max_age, ...)."""
+        use = flow.use(topic, consumer)
+        operator = topic.producer == OPERATOR
+        return cls(
+            name, topic.type, topic.pattern, delay=use.delay, waited=not use.latest, operator=operator, **runtime
+        )
+
 
 @dataclass(frozen=True)
 class Output:
@@ -59,6 +70,10 @@ class Output:
     name: str
     type: type[Message]
     key: str
+
+    @classmethod
+    def of(cls, topic: Topic, name: str) -> Output:
+        return cls(name, topic.type, topic.key)
 
 
 @dataclass
@@ -89,6 +104,18 @@ class Node:
         self.emit: EmitEvent = lambda *a, **k: None  # bound by the runtime
         self.inputs = []
         self.outputs = []
+
+    # Lifecycle, in ros2_control's SystemInterface order, driven by the runtime (stack.worker and
+    # stack.runner, or stack.inprocess): configure before the node is declared ready, activate once
+    # the run has started and just before the first step, deactivate after the last; then close.
+    def configure(self) -> None:
+        """Acquire and check what the node drives (a plant's world or bus); a NodeStartError refuses the start."""
+
+    def activate(self) -> None:
+        """Start acting: a plant enables its drives only now, when steps follow at once."""
+
+    def deactivate(self) -> None:
+        """Stop acting safely; also called for a node configured but never activated."""
 
     def step(self, tick: int, inputs: dict[str, Any]) -> Outputs:
         raise NotImplementedError

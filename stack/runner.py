@@ -254,6 +254,9 @@ class NodeRunner:
                 pass
             return
         self._wait_start()
+        if self.stop.is_set():
+            return
+        self.node.activate()
         if self.mode == "lockstep":
             self._run_lockstep()
         else:
@@ -382,7 +385,10 @@ class NodeRunner:
     def close(self) -> None:
         self._flush_telemetry()  # first: a node.close() that fails (a bus gone) must not lose it
         try:
-            self.node.close()
+            try:
+                self.node.deactivate()
+            finally:
+                self.node.close()
         finally:
             stats = self.stats
             self.emit(

@@ -73,6 +73,7 @@ def main(argv: list[str]) -> int:
     logs.setup(service if replicas == 1 else f"{service}.{index}")
     try:
         node = build_node(compose, service, index, run_dir)
+        node.configure()
     except NodeStartError as exc:
         log.error("cannot start: %s", exc)
         return 1
@@ -104,6 +105,10 @@ def main(argv: list[str]) -> int:
     rc = 0
     try:
         runner.run()
+    except NodeStartError as exc:  # activate refused (a drive faulted while the bridge waited for the run)
+        log.error("cannot start: %s", exc)
+        runner.emit("node.crashed", f"cannot start: {exc}", level="critical")
+        rc = 1
     except Exception as exc:  # a crash must reach the launcher as an event, then end the process
         log.exception("step failed")
         runner.emit("node.crashed", f"{type(exc).__name__}: {exc}", level="critical")

@@ -187,6 +187,21 @@ def test_a_drive_without_remote_requests_is_brought_up(tmp_path, reap):
     assert "run finished (ok)" in out and "plant.fault" not in out, out[-3000:]
 
 
+@pytest.mark.slow
+def test_the_drives_stay_disabled_but_watched_until_the_run_starts(tmp_path, reap):
+    """Node 3 falls silent the moment it is started (NMT OPERATIONAL), while the other services are
+    still starting: the bridge's supervision sees it before the run, and the start is refused with no
+    drive ever enabled."""
+    inject = "drives.inject=[{node_id: 3, at_s: 0.0, after: operational, kind: silent}]"
+    lines = _run(tmp_path, reap, inject, "supervisor.duration_s=2", "hwbridge.channel=239.74.163.220")
+    out = "\n".join(t for _, t in lines)
+    assert "cannot start: a fault during start-up, drives not enabled" in out, out[-3000:]
+    assert "drive node 3 (wheel 2)" in out.split("cannot start: a fault during start-up")[1], out[-3000:]
+    assert "Traceback" not in out and "run finished (ok)" not in out
+    events = [t for _, t in read(tmp_path / "recording.rrd").events]
+    assert not any("-> OPERATION ENABLED" in e for e in events), "a drive was enabled before the run"
+
+
 def _until(cond, timeout_s: float, what: str) -> None:
     deadline = time.monotonic() + timeout_s
     while not cond():
@@ -208,10 +223,12 @@ def test_the_drives_quick_stop_by_themselves_when_the_bridge_is_killed(tmp_path,
     path.write_text(yaml.safe_dump(compose))
     emulator = DriveEmulator(NodeContext("drives", 0, 1, EmulatorSettings(), load(path), tmp_path))
     aborts: dict[int, float] = {}  # node ID -> when it took the abort connection action
+    reasons: list[str] = []
 
     def on_event(kind: str, text: str = "", **_: object) -> None:
         if kind == "emulator.abort":
             aborts.setdefault(int(text.split()[1].rstrip(":")), time.monotonic())
+            reasons.append(text)
 
     emulator.emit = on_event
     run = tmp_path / "run"
@@ -235,15 +252,19 @@ def test_the_drives_quick_stop_by_themselves_when_the_bridge_is_killed(tmp_path,
     assert set(latency) == {d.node.id for d in emulator.drives}, aborts
     # the consumer time is 3 heartbeats after the last one heard, which came up to one period before the kill
     assert max(latency.values()) <= 3 * HEARTBEAT_MS / 1000 + 0.1, latency
+    # the RPDO deadline (20 periods, 100 ms) expires before the heartbeat consumer (3 x 50 ms)
+    assert sum("RPDO1 deadline missed (100 ms)" in r for r in reasons) == len(emulator.drives), reasons
     lo, hi = 1000 * min(latency.values()), 1000 * max(latency.values())
     print(f"\nbridge SIGKILL -> drives quick-stop: {lo:.0f}-{hi:.0f} ms")
 
 
 @pytest.mark.slow
 def test_a_drive_without_the_watch_objects_is_a_warning_that_names_the_risk(tmp_path, reap):
-    lines = _run(tmp_path, reap, "drives.watch=false", "supervisor.duration_s=1", "hwbridge.channel=239.74.163.217")
+    sets = ("drives.watch=false", "drives.rpdo_deadline=false", "supervisor.duration_s=1")
+    lines = _run(tmp_path, reap, *sets, "hwbridge.channel=239.74.163.217")
     out = "\n".join(t for _, t in lines)
     assert "drive node 4 (wheel 3) has no heartbeat consumer (0x1016)" in out, out[-3000:]
+    assert "drive node 4 (wheel 3) has no RPDO deadline (0x1400.5)" in out, out[-3000:]
     assert "run finished (ok)" in out
 
 

@@ -17,7 +17,10 @@ def plant(tmp_path):
     node = sim_service.build(NodeContext("sim", 0, 1, settings, compose, tmp_path))
     events = []
     node.emit = lambda kind, text="", level="info", tick=None, **data: events.append((kind, level, data))
+    node.configure()  # the lifecycle the runtime drives
+    node.activate()
     yield node, events
+    node.deactivate()
     node.close()
 
 

@@ -7,9 +7,12 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.messages import SlipEstimate, WheelCommand, WheelReferences, WheelStates
+from services import dataflow as df
 from services.drive.controller import ControllerSettings, WheelController
 from services.vehicle import load_vehicle, wheel_inertia
 from stack.node import Input, Node, NodeContext, Output
+
+ROLE = df.DRIVE
 
 
 class Settings(BaseModel):
@@ -51,11 +54,11 @@ class DriveAgent(Node):
         self.controller = WheelController(gains, dt)
         age = s.max_age_periods * dt
         self.inputs = [
-            Input("state", WheelStates, "wheels/state", trigger=True, max_age=age),
-            Input("ref", WheelReferences, "wheels/ref", delay=1, max_age=age),
-            Input("estimate", SlipEstimate, "slip/estimate", delay=1, max_age=age),
+            Input.of(df.FLOW, df.WHEEL_STATES, ROLE, "state", trigger=True, max_age=age),
+            Input.of(df.FLOW, df.WHEEL_REFERENCES, ROLE, "ref", max_age=age),
+            Input.of(df.FLOW, df.SLIP_ESTIMATE, ROLE, "estimate", max_age=age),
         ]
-        self.outputs = [Output("command", WheelCommand, "wheel/{i}/command")]
+        self.outputs = [Output.of(df.WHEEL_COMMAND, "command")]
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
         omega = self._mine(inputs["state"], "omega")

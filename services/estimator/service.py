@@ -8,9 +8,12 @@ from typing import Any, Literal
 from pydantic import ConfigDict
 
 from schemas.messages import SlipEstimate, WheelCommand
+from services import dataflow as df
 from services.estimator.core import EstimatorSettings, SlipEstimator
 from services.vehicle import load_vehicle
 from stack.node import Input, Node, NodeContext, Output
+
+ROLE = df.ESTIMATOR
 
 
 class Settings(EstimatorSettings):
@@ -33,8 +36,8 @@ class EstimatorNode(Node):
         self.settings = ctx.settings.core()
         self.core = SlipEstimator(self.settings, n, 1.0 / ctx.compose.rates.control_hz)
         age = 3.0 / ctx.compose.rates.control_hz
-        self.inputs = [Input("reports", WheelCommand, "wheel/*/command", count=n, trigger=True, max_age=age)]
-        self.outputs = [Output("estimate", SlipEstimate, "slip/estimate")]
+        self.inputs = [Input.of(df.FLOW, df.WHEEL_COMMAND, ROLE, "reports", count=n, trigger=True, max_age=age)]
+        self.outputs = [Output.of(df.SLIP_ESTIMATE, "estimate")]
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
         reports: list[WheelCommand] | None = inputs["reports"]

@@ -46,6 +46,9 @@ NO_RTR = 0x40000000  # CiA 301 PDO COB-ID bit 30
 VALUE_RANGE_EXCEEDED = 0x06090030
 OBJECT_MISSING = 0x06020000
 WATCH_OBJECTS = {(0x1016, 1), (0x6007, 0)}  # what `watch: false` leaves out
+RPDO_DEADLINE = (0x1400, 5)  # CiA 301 event timer of RPDO1: its deadline; what `rpdo_deadline: false` leaves out
+SUB_MISSING = 0x06090011
+EMCY_RPDO_TIMEOUT = 0x8250  # CiA 301 error code: RPDO timeout
 WATCHDOG_S = 0.005  # the drive's own clock for its watchdogs, which must run without the master's SYNC
 EMCY_HEARTBEAT = 0x8130  # CiA 301 error code: life guard or heartbeat error
 MAX_STEP_S = 0.05  # a late SYNC advances the model at most this much: a stall is not a teleport
@@ -56,7 +59,12 @@ EventSink = Callable[..., None]
 class Injection(BaseModel):
     model_config = ConfigDict(extra="forbid")
     node_id: int = Field(ge=1, le=127)
-    at_s: float = Field(ge=0, description="s after the drive entered OPERATIONAL")
+    at_s: float = Field(ge=0, description="s after the drive entered `after`")
+    after: Literal["enabled", "operational"] = Field(
+        "enabled",
+        description="enabled: OPERATION ENABLED, mid-run; operational: NMT OPERATIONAL, while the bridge "
+        "supervises the start-up with the drives still disabled",
+    )
     kind: Literal["silent", "emcy"]
     code: int = Field(0x2310, ge=1, le=0xFFFF, description="EMCY error code (emcy); default: continuous over-current")
 
@@ -91,6 +99,11 @@ class Settings(BaseModel):
         True,
         description="the drives watch their master (heartbeat consumer 0x1016, abort connection option 0x6007); "
         "false: those objects are absent, as on a drive without them",
+    )
+    rpdo_deadline: bool = Field(
+        True,
+        description="the drives monitor RPDO1's deadline (event timer 0x1400.5): none within it takes the "
+        "abort connection action; false: sub-index 5 is absent",
     )
     inject: list[Injection] = Field(default_factory=list)
     realtime_priority: int | None = Field(None, ge=1, le=99, description="SCHED_FIFO priority; None: default")
@@ -145,10 +158,12 @@ class EmulatedDrive:
     tpdos: list[Pdo] = field(default_factory=list)
     pending: dict[tuple[int, int], int] = field(default_factory=dict)
     operational_at: float | None = None
+    enabled_at: float | None = None  # first OPERATION ENABLED since NMT OPERATIONAL
     last_sync: float | None = None
     silent: bool = False
     injections: list[Injection] = field(default_factory=list)
     master_heard: float | None = None  # the consumed heartbeat's last arrival; monitoring starts with the first
+    rpdo_heard: float | None = None  # RPDO1's last arrival; its deadline is monitored from the first
     aborted: bool = False  # the connection to the master was lost and 0x6007's action taken
 
     @property
@@ -174,11 +189,15 @@ class EmulatedDrive:
     def on_sdo_read(self, index: int, subindex: int, od: Any) -> int | None:
         if not self.s.watch and (index, subindex) in WATCH_OBJECTS:
             raise SdoAbortedError(OBJECT_MISSING)
+        if not self.s.rpdo_deadline and (index, subindex) == RPDO_DEADLINE:
+            raise SdoAbortedError(SUB_MISSING)
         return None if self.silent else self.value(index, subindex)
 
     def on_sdo_write(self, index: int, subindex: int, od: Any, data: bytes) -> None:
         if not self.s.watch and (index, subindex) in WATCH_OBJECTS:
             raise SdoAbortedError(OBJECT_MISSING)
+        if not self.s.rpdo_deadline and (index, subindex) == RPDO_DEADLINE:
+            raise SdoAbortedError(SUB_MISSING)
         self.write(index, subindex, od.decode_raw(data))
         if (index, subindex) == (0x1016, 1) and (master := od.decode_raw(data) >> 16 & 0x7F):
             self.node.network.subscribe(0x700 + master, self.on_master_heartbeat)
@@ -219,6 +238,8 @@ class EmulatedDrive:
     def on_rpdo(self, pdo: Pdo, data: bytes) -> None:
         if self.silent:
             return
+        if pdo.cob_id == self._stored(0x1400, 1) & 0x7FF:
+            self.rpdo_heard = time.monotonic()
         offset = 0
         for index, sub, bits in pdo.entries:
             od = _od_var(self.node, index, sub)
@@ -243,7 +264,7 @@ class EmulatedDrive:
             if self.operational_at is not None:
                 for pdo in self.rpdos:
                     self.node.network.unsubscribe(pdo.cob_id)
-                self.operational_at = None
+                self.operational_at, self.enabled_at, self.rpdo_heard = None, None, None
             return
         if self.operational_at is None:
             self.operational_at, self.last_sync = now, now
@@ -284,11 +305,15 @@ class EmulatedDrive:
         limit_ms = consumer & 0xFFFF
         if limit_ms and self.master_heard is not None and now - self.master_heard > limit_ms / 1000:
             self._abort(now, f"heartbeat of node {consumer >> 16 & 0x7F} lost ({limit_ms} ms)", EMCY_HEARTBEAT)
+            return
+        deadline_ms = self._stored(*RPDO_DEADLINE) if self.s.rpdo_deadline else 0
+        if deadline_ms and self.rpdo_heard is not None and now - self.rpdo_heard > deadline_ms / 1000:
+            self._abort(now, f"RPDO1 deadline missed ({deadline_ms} ms)", EMCY_RPDO_TIMEOUT)
 
     def _abort(self, now: float, why: str, emcy: int) -> None:
         action = self._stored(0x6007, 0)
         self.emit("emulator.abort", f"node {self.node.id}: {why}; abort connection option {action}", level="warning")
-        self.aborted, self.master_heard, self.last_sync = True, None, now
+        self.aborted, self.master_heard, self.rpdo_heard, self.last_sync = True, None, None, now
         if action == 1:
             self.error_code = emcy
             self.node.emcy.send(emcy, register=0x11)  # generic + communication
@@ -338,7 +363,10 @@ class EmulatedDrive:
         return 0
 
     def _inject(self, now: float) -> None:
-        due = [j for j in self.injections if now - self.operational_at >= j.at_s]
+        if self.enabled_at is None and self.state is State.OPERATION_ENABLED:
+            self.enabled_at = now
+        since = {"operational": self.operational_at, "enabled": self.enabled_at}
+        due = [j for j in self.injections if since[j.after] is not None and now - since[j.after] >= j.at_s]
         for j in due:
             self.injections.remove(j)
             if j.kind == "silent":

@@ -10,6 +10,12 @@ runner's timer jitter on the SYNC period (documented in docs/hardware.md).
 Everything the bridge needs from a drive is in CiA 301/402 objects configured by SDO
 in `configure()`; it makes no assumption about who answers.
 
+Lifecycle (the runtime calls it, docs/hardware.md, Start-up): `configure()` brings every device
+up and starts them (NMT start); from then on a supervision thread SYNCs at the control period and
+watches heartbeats, TPDOs and EMCYs, with every drive held disabled. `activate()`, just before the
+run's first tick, stops it and enables the drives, so no drive is enabled while nothing commands
+it. `deactivate()` brakes and disables.
+
 Safety: a drive silent for `heartbeat_misses` heartbeat periods, an EMCY, a drive in
 FAULT, a drive that stops sending TPDOs or an unexpected NMT state latches a stop:
 every drive gets QUICK STOP in one burst of RPDOs and a SYNC, and keeps getting it
@@ -66,6 +72,7 @@ MODE_CONFIRM_S = 0.5  # 0x6061 may follow 0x6060 a few cycles late
 CONSUMER_HEARTBEAT = 0x1016  # CiA 301: sub n = master node ID << 16 | consumer time, ms
 ABORT_CONNECTION = 0x6007  # CiA 402 abort connection option code
 ABORT_QUICK_STOP = 3
+RPDO_EVENT_TIMER = 5  # CiA 301: an RPDO's event timer is its deadline, ms
 NMT_STATE_OPERATIONAL = 0x05  # a heartbeat's state byte
 
 
@@ -144,6 +151,9 @@ class HwPlant:
         self.faults: list[str] = []
         self.bus_time = 0.0  # the newest receive timestamp of any frame the bridge has processed
         self.t0 = time.monotonic()
+        self.enabling = False  # drives are driven toward OPERATION ENABLED only once activate() runs
+        self._supervised = threading.Event()  # set: the supervision thread is to stop
+        self._supervisor: threading.Thread | None = None
 
     # ---- configure -------------------------------------------------------------------------------
     def configure(self) -> None:
@@ -169,6 +179,25 @@ class HwPlant:
             self._nmt(NMT_PRE_OPERATIONAL, e.config.node_id)
             self._wait_for_device(node, f"link encoder node {e.config.node_id}")
             self._configure_encoder(node, e)
+        for d in self.drives:
+            d.last_heartbeat = None  # watched from the first frame after NMT start
+        for node_id in [d.node_id for d in self.drives] + [e.config.node_id for e in self.encoders]:
+            self._nmt(NMT_START, node_id)
+        self._supervised.clear()
+        self._supervisor = threading.Thread(target=self._supervise, name="bridge-supervision", daemon=True)
+        self._supervisor.start()
+
+    def _supervise(self) -> None:
+        """Between configure and activate: SYNC and every check at the control period, drives disabled."""
+        zero = [0.0] * len(self.drives)
+        while not self._supervised.wait(self.period):
+            self.write(zero)
+
+    def _stop_supervising(self) -> None:
+        self._supervised.set()
+        if self._supervisor is not None:
+            self._supervisor.join()
+            self._supervisor = None
 
     def _remote(self, node_id: int) -> canopen.RemoteNode:
         node = canopen.RemoteNode(node_id, None)
@@ -224,16 +253,35 @@ class HwPlant:
         d.position = self._upload(node, cia402.POSITION_ACTUAL, 0, "<i", d.name)
 
     def _watch_the_bridge(self, node: canopen.RemoteNode, name: str) -> None:
-        """Let the drive notice a dead bridge by itself: a heartbeat consumer for the bridge's heartbeat
-        and quick stop as the abort-connection action. Each is used only where the drive offers it
-        (read back, never assumed); one it lacks is a warning naming the risk. (An RPDO deadline,
-        0x1400.5, would also catch a bridge whose loop hangs while its heartbeat goes on; it waits
-        for the runner to own the plant's lifecycle, since today the drives are enabled seconds
-        before the first command: docs/hardware.md.)"""
+        """Let the drive notice a dead bridge by itself: a heartbeat consumer for the bridge's heartbeat,
+        a deadline on the bridge's RPDO (a bridge whose loop hangs while its heartbeat thread goes on,
+        or a cut bus), and quick stop as the abort-connection action. Each is used only where the drive
+        offers it (read back, never assumed); one it lacks is a warning naming the risk. The drives are
+        enabled only when the control loop starts (activate), so the deadline never trips at start-up."""
         consumer_ms = round(self.heartbeat_timeout * 1000)
+        deadline_ms = max(1, round(self.s.rpdo_deadline_periods * self.period * 1000))
         wanted = (
-            (CONSUMER_HEARTBEAT, 1, "<I", self.s.master_id << 16 | consumer_ms, "heartbeat consumer (0x1016)"),
-            (ABORT_CONNECTION, 0, "<h", ABORT_QUICK_STOP, "abort connection option (0x6007)"),
+            (
+                CONSUMER_HEARTBEAT,
+                1,
+                "<I",
+                self.s.master_id << 16 | consumer_ms,
+                "heartbeat consumer (0x1016): it keeps its last command if the bridge dies",
+            ),
+            (
+                RPDO1[0],
+                RPDO_EVENT_TIMER,
+                "<H",
+                deadline_ms,
+                "RPDO deadline (0x1400.5): a hung control loop or a cut bus leaves it to the heartbeat consumer",
+            ),
+            (
+                ABORT_CONNECTION,
+                0,
+                "<h",
+                ABORT_QUICK_STOP,
+                "abort connection option (0x6007): a lost bridge does not quick-stop it",
+            ),
         )
         for index, sub, fmt, value, what in wanted:
             try:
@@ -241,7 +289,7 @@ class HwPlant:
             except SdoAbortedError as exc:
                 if exc.code not in (OBJECT_MISSING, SUB_MISSING):
                     raise BridgeError(f"{name}: writing 0x{index:04X}.{sub} = {value}: {exc}") from None
-                log.warning("%s has no %s: it keeps its last command if the bridge dies", name, what)
+                log.warning("%s has no %s", name, what)
                 continue
             except SdoCommunicationError as exc:
                 raise BridgeError(f"{name}: writing 0x{index:04X}.{sub} = {value}: {exc}") from None
@@ -317,18 +365,21 @@ class HwPlant:
 
     # ---- activate --------------------------------------------------------------------------------
     def activate(self) -> None:
-        """NMT start, then SYNC cycles at the control rate until every drive is OPERATION ENABLED."""
+        """SYNC cycles at the control rate until every drive is OPERATION ENABLED; a fault seen while
+        supervising refuses the start, naming it."""
+        self._stop_supervising()
+        with self.lock:
+            seen, self.faults = self.faults, []
+            stopped = self.stopped
+        if stopped is not None:
+            raise BridgeError(f"a fault during start-up, drives not enabled: {'; '.join(seen) or stopped}")
         for d in self.drives:
             if d.state in (State.FAULT, State.FAULT_REACTION_ACTIVE):
                 if not self.s.reset_faults:
                     raise BridgeError(f"{d.name} is in FAULT: clear its cause, then reset it (reset_faults: true)")
                 d.reset_step = 0
-        for d in self.drives:
-            d.last_heartbeat = None  # watched from the first frame after NMT start
-        now = time.monotonic()
-        for node_id in [d.node_id for d in self.drives] + [e.config.node_id for e in self.encoders]:
-            self._nmt(NMT_START, node_id)
-        deadline = now + self.s.enable_timeout_s
+        self.enabling = True
+        deadline = time.monotonic() + self.s.enable_timeout_s
         zero = [0.0] * len(self.drives)
         while any(d.state is not State.OPERATION_ENABLED for d in self.drives):
             if time.monotonic() > deadline:
@@ -383,6 +434,8 @@ class HwPlant:
         if self.stopped is not None:
             return cia402.QUICK_STOP, 0
         state = d.state
+        if not self.enabling:
+            return cia402.DISABLE_VOLTAGE, 0  # configured and watched, never enabled before activate()
         if d.reset_step is not None and state is State.FAULT:
             cw = cia402.DISABLE_VOLTAGE if d.reset_step == 0 else cia402.FAULT_RESET  # a rising edge of bit 7
             d.reset_step = 1 - d.reset_step
@@ -542,6 +595,7 @@ class HwPlant:
     # ---- deactivate ------------------------------------------------------------------------------
     def deactivate(self) -> None:
         """Quick stop, let the drives brake for up to half a second, disable, back to pre-operational."""
+        self._stop_supervising()
         if self.network is None:
             return
         with self.lock:

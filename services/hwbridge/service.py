@@ -11,6 +11,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from services import dataflow as df
 from services.hwbridge.realtime import raise_priority
 from services.plant_node import PlantNode
 from services.vehicle import load_vehicle
@@ -25,6 +26,9 @@ class LinkEncoder(BaseModel):
     increments_per_rev: int | None = Field(None, gt=0, description="default: read 0x6001 from the encoder")
     zero: int = Field(0, description="0x6004 reading at link angle 0 (increments)")
     polarity: Literal[1, -1] = Field(1, description="-1 if the encoder counts against the link's positive angle")
+
+
+ROLE = df.PLANT
 
 
 class Settings(BaseModel):
@@ -44,6 +48,13 @@ class Settings(BaseModel):
     )
     master_id: int = Field(127, ge=1, le=127, description="the node ID of the bridge's own heartbeat (0x700 + ID)")
     pdo_misses: int = Field(10, ge=2, description="consecutive SYNCs without a drive's TPDOs that make a fault")
+    rpdo_deadline_periods: float = Field(
+        20.0,
+        ge=2,
+        description="RPDO1's deadline in each drive (0x1400.5), control periods: no command within it "
+        "quick-stops the drive on its own (100 ms at 200 Hz, inside 3 heartbeat periods; a control loop "
+        "stalled that long stops the wheels, as it should)",
+    )
     tpdo_wait: float = Field(0.5, ge=0, lt=1, description="control periods read() waits for this SYNC's TPDOs")
     command_max_age_periods: float = Field(3.0, gt=0, description="realtime deadman: command age, control periods")
     boot_timeout_s: float = Field(15.0, gt=0, description="how long configure waits for every drive to answer SDO")
@@ -84,6 +95,8 @@ def check(compose) -> None:
         raise ValueError(f"{where}.heartbeat_ms: heartbeat_misses x heartbeat_ms must fit 0x1016's 16 bits (65535 ms)")
     if s.heartbeat_misses * s.heartbeat_ms / 1000.0 <= 1.0 / compose.rates.control_hz:
         raise ValueError(f"{where}.heartbeat_ms: the heartbeat timeout must be longer than a control period")
+    if s.rpdo_deadline_periods * 1000.0 / compose.rates.control_hz > 0xFFFF:
+        raise ValueError(f"{where}.rpdo_deadline_periods: the deadline must fit 0x1400.5's 16 bits (65535 ms)")
 
 
 def node_ids(s: Settings, n_wheels: int) -> list[int]:

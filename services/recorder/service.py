@@ -26,6 +26,7 @@ from schemas.messages import (
     WheelCommand,
     WheelStates,
 )
+from services import dataflow as df
 from services.recorder.rrd import NullWriter, RrdWriter
 from services.recorder.slip_metrics import wheel_infos
 from services.recorder.summary import RunSummary, dumps, render
@@ -36,6 +37,9 @@ from stack.node import Node, NodeContext
 RECORDING = "recording.rrd"
 DRAIN_QUIET_S = 0.2  # on close, wait until nothing arrived for this long ...
 DRAIN_MAX_S = 1.5  # ... but no longer than this, well inside the runner's 3 s shutdown grace
+
+
+ROLE = df.RECORDER  # watches every node's outputs as telemetry; no edge of the flow
 
 
 class Settings(BaseModel):

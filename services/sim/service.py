@@ -5,11 +5,14 @@ from __future__ import annotations
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
+from services import dataflow as df
 from services.plant_node import PlantNode
 from services.sim.scene import Scene
 from services.vehicle import VehicleFileError, load_vehicle
 from stack.compose import describe_all
 from stack.node import Node, NodeContext
+
+ROLE = df.PLANT
 
 
 class Settings(BaseModel):

@@ -13,9 +13,11 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReferences
+from services import dataflow as df
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import EventBudget, Input, Node, NodeContext, Output
 
+ROLE = df.SUPERVISOR
 REFUSED_EVENTS = EventBudget(in_full=20)
 STALL_PROGRESS_M = 0.01  # what counts as progress toward the step, for stall_s
 STALL_ANGLE = 0.03  # rad of a link, 1 cm at a 0.34 m arm's tip
@@ -89,14 +91,14 @@ class Supervisor(Node):
         self.next_progress_t = PROGRESS_EVERY_S
         self.watches_liveliness = True
         self.inputs = [
-            Input("body", BodyState, "body/state", trigger=True),
-            Input("estop", EStop, "estop", waited=False, operator=True),
-            Input("command", BodyCommand, "body/command", waited=False, operator=True),
-            Input("resume", Resume, "resume", waited=False, operator=True),
+            Input.of(df.FLOW, df.BODY_STATE, ROLE, "body", trigger=True),
+            Input.of(df.FLOW, df.ESTOP, ROLE, "estop"),
+            Input.of(df.FLOW, df.BODY_COMMAND, ROLE, "command"),
+            Input.of(df.FLOW, df.RESUME, ROLE, "resume"),
         ]
         self.outputs = [
-            Output("ref", WheelReferences, "wheels/ref"),
-            Output("status", SupervisorStatus, "supervisor/status"),
+            Output.of(df.WHEEL_REFERENCES, "ref"),
+            Output.of(df.SUPERVISOR_STATUS, "status"),
         ]
 
     def on_liveliness(self, node_id: str, alive: bool) -> None:

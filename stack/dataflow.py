@@ -1,0 +1,142 @@
+"""A process set's dataflow, declared once: every key's message type, producer, consumers, period and delay.
+
+The declarations name roles, not services: a compose file maps its services onto roles (each
+service module says which one it plays, `ROLE`), so the same flow covers the sim and the hardware
+bridge in the plant's place. Nodes build their `Input`s and `Output`s from these declarations, and
+`holostep graph` draws the process set from them without starting anything; a consumer whose
+producer is missing is a compose error before a process starts. Anchors: dora's dataflow YAML,
+Drake's `DiagramBuilder.Connect`. The stack knows nothing of what the keys carry.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+from schemas.base import Message
+
+OPERATOR = "operator"  # a person's tool (holostep estop, resume), always there to produce
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One key. `{i}` in the key is the producer's replica index."""
+
+    key: str
+    type: type[Message]
+    producer: str  # role
+    period: int | None = 1  # control ticks between messages; None: whenever a person sends one
+    about: str = ""
+
+    @property
+    def pattern(self) -> str:
+        """The key a consumer subscribes to: every replica's, for a per-replica key."""
+        return self.key.replace("{i}", "*")
+
+
+@dataclass(frozen=True)
+class Use:
+    """A consumer of a topic. `delay` is in ticks: lockstep's tick k reads the message of tick k - delay.
+    A `latest` use is a side channel (an e-stop, a status): the newest message, never waited for."""
+
+    topic: Topic
+    consumer: str  # role
+    delay: int = 0
+    latest: bool = False
+
+
+@dataclass(frozen=True)
+class Dataflow:
+    topics: tuple[Topic, ...]
+    uses: tuple[Use, ...]
+    watchers: tuple[str, ...] = ()  # roles that see every node's outputs as telemetry instead of edges
+
+    def __post_init__(self) -> None:
+        keys = [t.key for t in self.topics]
+        dupes = sorted({k for k in keys if keys.count(k) > 1})
+        if dupes:
+            raise ValueError(f"dataflow declares {', '.join(dupes)} more than once")
+        stray = [u.topic.key for u in self.uses if u.topic not in self.topics]
+        if stray:
+            raise ValueError(f"dataflow uses undeclared topics: {', '.join(stray)}")
+
+    def use(self, topic: Topic, consumer: str) -> Use:
+        """The declared use of `topic` by `consumer`; a node reading an undeclared edge is a bug."""
+        for u in self.uses:
+            if u.topic == topic and u.consumer == consumer:
+                return u
+        raise KeyError(f"{consumer} does not consume {topic.key} in the declared dataflow")
+
+    def roles(self) -> set[str]:
+        return {t.producer for t in self.topics} | {u.consumer for u in self.uses} | set(self.watchers)
+
+
+@dataclass(frozen=True)
+class Node:
+    id: str
+    service: str
+    role: str | None  # None: a module outside the declared flow (a test's toy node)
+
+
+@dataclass(frozen=True)
+class Edge:
+    source: str  # node id
+    target: str
+    key: str
+    type: str
+    period: int | None
+    delay: int
+    latest: bool
+
+
+@dataclass(frozen=True)
+class Graph:
+    nodes: list[Node]
+    edges: list[Edge]
+    missing: list[str]  # one line per consumed topic that no service of the set produces
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "nodes": [vars(n) for n in self.nodes],
+            "edges": [vars(e) for e in self.edges],
+            "missing": list(self.missing),
+        }
+
+
+def load_flow(module: str) -> Dataflow:
+    flow = getattr(importlib.import_module(module), "FLOW", None)
+    if not isinstance(flow, Dataflow):
+        raise ValueError(f"{module} has no FLOW (a stack.dataflow.Dataflow)")
+    return flow
+
+
+def graph(flow: Dataflow, services: dict[str, tuple[str | None, int]]) -> Graph:
+    """The process set's nodes and edges. `services` maps each service to (its role, its replicas)."""
+    nodes = []
+    by_role: dict[str, list[tuple[str, int]]] = {}
+    for name, (role, replicas) in services.items():
+        for i in range(replicas):
+            node_id = name if replicas == 1 else f"{name}.{i}"
+            nodes.append(Node(node_id, name, role))
+            if role is not None:
+                by_role.setdefault(role, []).append((node_id, i))
+    edges, missing = [], []
+    for use in flow.uses:
+        consumers = by_role.get(use.consumer, [])
+        topic = use.topic
+        if not consumers:
+            continue
+        producers = [(OPERATOR, 0)] if topic.producer == OPERATOR else by_role.get(topic.producer, [])
+        if not producers:
+            names = ", ".join(sorted({c.split(".")[0] for c, _ in consumers}))
+            what = f"{topic.key} ({topic.type.__name__})"
+            missing.append(f"services.{names} ({use.consumer}) consumes {what}, but no service is the {topic.producer}")
+            continue
+        for source, i in producers:
+            key = topic.key.replace("{i}", str(i))
+            for target, _ in consumers:
+                edges.append(Edge(source, target, key, topic.type.__name__, topic.period, use.delay, use.latest))
+    if any(e.source == OPERATOR for e in edges):
+        nodes.append(Node(OPERATOR, OPERATOR, OPERATOR))
+    return Graph(nodes, edges, missing)

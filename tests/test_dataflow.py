@@ -1,0 +1,95 @@
+"""The dataflow declared once: the graph it gives, that every node wires exactly what is declared for
+its role, and that a set whose consumer has no producer is refused before anything starts."""
+
+from __future__ import annotations
+
+import importlib
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from schemas.messages import WheelStates
+from services import dataflow as df
+from stack.cli import main
+from stack.compose import ComposeError, load, process_graph
+from stack.dataflow import Dataflow, Topic, Use
+from stack.worker import build_node
+
+STEP = "compose/step125.yaml"
+
+
+def test_the_default_set_has_every_node_and_edge():
+    g = process_graph(load(STEP))
+    ids = {n.id for n in g.nodes}
+    assert ids == {"recorder", "sim", "estimator", "supervisor", "operator", *(f"drive.{i}" for i in range(7))}
+    pairs = {(e.source.split(".")[0], e.target.split(".")[0], e.key.replace("/0/", "/{i}/")) for e in g.edges}
+    assert ("sim", "drive", "wheels/state") in pairs and ("drive", "sim", "wheel/{i}/command") in pairs
+    assert ("drive", "estimator", "wheel/{i}/command") in pairs and ("operator", "sim", "estop") in pairs
+    # seven drives each read three keys and are read by two consumers; the sim, supervisor and operator the rest
+    assert len(g.edges) == 7 * 3 + 7 * 2 + 2 + 4
+    assert g.missing == []
+
+
+def test_every_node_wires_exactly_what_its_role_declares(tmp_path):
+    compose = load(STEP)
+    for service, index, node_id in compose.node_ids():
+        node = build_node(compose, service, index, tmp_path)
+        try:
+            role = importlib.import_module(compose.services[service].module).ROLE
+            declared = {
+                (u.topic.pattern, u.topic.type, u.delay, not u.latest) for u in df.FLOW.uses if u.consumer == role
+            }
+            wired = {(i.key, i.type, i.delay, i.waited) for i in node.inputs}
+            assert wired == declared, node_id
+            produced = {(t.key, t.type) for t in df.FLOW.topics if t.producer == role}
+            assert {(o.key, o.type) for o in node.outputs} == produced, node_id
+        finally:
+            node.close()
+
+
+def without(tmp_path: Path, service: str) -> Path:
+    raw = yaml.safe_load(Path(STEP).read_text())
+    del raw["services"][service]
+    raw["vehicle"] = str(Path("compose", raw["vehicle"]).resolve())
+    path = tmp_path / f"no-{service}.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def test_a_consumer_without_its_producer_is_one_line_per_topic_and_exit_2(tmp_path, capsys):
+    assert main(["graph", str(without(tmp_path, "sim"))]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert any(
+        "services.drive (drive) consumes wheels/state (WheelStates), but no service is the plant" in e for e in err
+    )
+    assert any("supervisor (supervisor) consumes body/state" in e for e in err)
+    assert all("Traceback" not in e for e in err)
+
+
+def test_a_set_without_a_watcher_still_loads_and_one_without_the_estimator_does_not(tmp_path):
+    g = process_graph(load(without(tmp_path, "recorder")))
+    assert g.missing == [] and "recorder" not in {n.id for n in g.nodes}
+    # lockstep drives wait for the estimate of the tick before: without an estimator they would hang
+    with pytest.raises(ComposeError, match="consumes slip/estimate"):
+        load(without(tmp_path, "estimator"))
+
+
+def test_graph_prints_json_and_draws_a_png(tmp_path, capsys):
+    png = tmp_path / "graph.png"
+    assert main(["graph", STEP, "--json", "--png", str(png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"nodes", "edges", "missing"} <= set(out)
+    assert {"source", "target", "key", "type", "period", "delay", "latest"} == set(out["edges"][0])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_flow_with_a_topic_twice_or_a_use_of_an_undeclared_one_is_refused():
+    t = Topic("wheels/state", WheelStates, "plant")
+    with pytest.raises(ValueError, match="more than once"):
+        Dataflow(topics=(t, t), uses=())
+    with pytest.raises(ValueError, match="undeclared"):
+        Dataflow(topics=(), uses=(Use(t, "drive"),))
+    with pytest.raises(KeyError, match="does not consume"):
+        df.FLOW.use(df.BODY_STATE, df.DRIVE)
