@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from schemas.messages import BodyCommand, BodyState, EStop, Resume
@@ -158,3 +160,25 @@ def test_a_body_state_of_another_vehicle_is_refused(tmp_path):
     out = node.step(3, {"body": wrong, "estop": None, "resume": None, "command": None})
     assert all(v == 0.0 for v in out["ref"].v_ref) and out["status"].tick == 3  # zeros: lockstep goes on
     assert [k for k, _, _ in events] == ["input.refused"]
+
+
+def test_a_straight_mission_holds_its_line_and_an_open_loop_one_does_not(tmp_path):
+    turned = [0.0, 0.0, math.sin(0.05), math.cos(0.05)]  # 0.1 rad left of the start heading
+    for hold, want_wz in ((None, 0.0), ({}, -0.2)):
+        node, _ = supervisor(tmp_path, "compose/step125.yaml", ramp_s=0.0, hold_line=hold)
+        first = BodyState(tick=0, t=0.0, link_angles=None, pitch=0.0, roll=0.0, pose=[0, 0, 0.2, 0, 0, 0, 1])
+        node.step(0, {"body": first, "estop": None, "command": None, "resume": None})
+        later = BodyState(tick=1, t=0.5, link_angles=None, pitch=0.0, roll=0.0, pose=[0.1, 0, 0.2, *turned])
+        out = node.step(1, {"body": later, "estop": None, "command": None, "resume": None})
+        want = flat_wheel_speeds(node.vehicle, 0.25, 0.0, want_wz)
+        assert out["ref"].v_ref == pytest.approx(want)
+
+
+def test_an_operator_twist_is_not_corrected(tmp_path):
+    node, _ = supervisor(tmp_path, "compose/step125.yaml", ramp_s=0.0)
+    cmd = BodyCommand(vx=0.1, vy=0.0, wz=0.3)
+    for tick, psi in ((0, 0.0), (1, 0.4)):
+        pose = [0.0, 0.0, 0.2, 0.0, 0.0, math.sin(psi / 2), math.cos(psi / 2)]
+        b = BodyState(tick=tick, t=0.5 * tick, link_angles=None, pitch=0.0, roll=0.0, pose=pose)
+        out = node.step(tick, {"body": b, "estop": None, "command": cmd, "resume": None})
+    assert out["ref"].v_ref == pytest.approx(flat_wheel_speeds(node.vehicle, 0.1, 0.0, 0.3))

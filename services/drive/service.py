@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from schemas.messages import SlipEstimate, WheelCommand, WheelReferences, WheelStates
 from services import dataflow as df
 from services.drive.controller import ControllerSettings, WheelController
+from services.drive.mtte import MtteSettings, TransmissibleTorque
 from services.vehicle import load_vehicle, wheel_inertia
 from stack.node import Input, Node, NodeContext, Output
 
@@ -31,6 +32,12 @@ class Settings(BaseModel):
         "demand",
         description="the tau_i reported to the estimator: the loop's torque demand, or the plant's measured load",
     )
+    traction: Literal["none", "mtte"] = Field(
+        "none",
+        description="a per-wheel torque cap after the loop and c: 'mtte', the maximum transmissible torque "
+        "the wheel's own torque and speed allow (services.drive.mtte, Yin, Oh and Hori 2009)",
+    )
+    mtte: MtteSettings = Field(default_factory=MtteSettings)
     wheels_in_the_air: bool = Field(
         False,
         description="bring-up with the wheels off the ground: kp and ki scaled by the free wheel's inertia over "
@@ -52,6 +59,8 @@ class DriveAgent(Node):
         scale = free / loaded if s.wheels_in_the_air else 1.0
         gains = ControllerSettings(kp=scale * s.kp, ki=scale * s.ki, torque_limit=limit)
         self.controller = WheelController(gains, dt)
+        share = vehicle.total_mass / len(vehicle.wheels)  # kg: the mass a wheel accelerates, its static share
+        self.cap = TransmissibleTorque(s.mtte, free, share, self.radius, dt) if s.traction == "mtte" else None
         age = s.max_age_periods * dt
         self.inputs = [
             Input.of(df.FLOW, df.WHEEL_STATES, ROLE, "state", trigger=True, max_age=age),
@@ -75,9 +84,10 @@ class DriveAgent(Node):
             out = self.controller.step(min(1.0, max(0.0, c)) * v_ref, v)
         else:
             out = self.controller.step(v_ref, v, c)
+        torque = self.cap.step(out.tau_out, omega) if self.cap is not None else out.tau_out
         load = self._mine(inputs["state"], "load") if self.s.report_load == "measured" else out.tau
         # v_ref is the geometric reference in both readings: the estimator compares wheels against it
-        return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=out.tau_out, v_ref=v_ref, v=v, tau=load)}
+        return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=torque, v_ref=v_ref, v=v, tau=load)}
 
     def _factor(self, est: SlipEstimate | None) -> float:
         """The estimator's c (eq. 5); a per-wheel method may send its own factor per wheel."""
@@ -94,6 +104,8 @@ class DriveAgent(Node):
 
     def _zero(self, tick: int, omega: float | None) -> dict[str, Any]:
         self.controller.reset()
+        if self.cap is not None:
+            self.cap.reset()
         v = self.radius * omega if omega is not None else 0.0
         return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=0.0, v_ref=0.0, v=v, tau=0.0)}
 

@@ -4,7 +4,9 @@
 The regime is tau_max / (mu N r) at the face (services.experiment.paper.regime): above 1 a wheel's
 motor can spin it (friction limits the climb), below 1 the motor stalls first (torque limits it).
 Calibration keeps that ratio fixed and scales grip and torque together, mu_peak and mu_sliding by
-s and tau_max with them, bisecting s until the standard's h50 is within TOLERANCE of 125 mm.
+s and tau_max with them, searching s until the standard's h50 is within TOLERANCE of 125 mm: a
+geometric bisection until both ends of the bracket have a fitted h50, then the interpolation
+between them (regula falsi), since h50 rises steeply over a few per cent of grip near the target.
 Judging runs never use these seeds (services.experiment.paper.JUDGE_SEED).
 """
 
@@ -24,7 +26,7 @@ from services.vehicle import Vehicle, load_vehicle, wheel_share
 TARGET, TOLERANCE = 0.125, 0.005
 HEIGHTS = tuple(round(0.095 + 0.01 * k, 3) for k in range(7))  # 95 ... 155 mm
 SEEDS = range(1, 9)  # calibration seeds
-MAX_ROUNDS = 6
+MAX_ROUNDS = 8
 
 
 def variant(base: dict[str, Any], vehicle: Vehicle, ratio: float, scale: float) -> dict[str, Any]:
@@ -62,7 +64,7 @@ def calibrate(
 ) -> dict[str, Any]:
     base = yaml.safe_load(base_file.read_text())
     vehicle = load_vehicle(base_file)
-    lo, hi = 0.4, 2.5  # scale bracket: h50 rises with grip
+    lo, hi = (0.4, None), (2.5, None)  # scale bracket, each end with its h50 once measured
     scale = 1.0
     rounds: list[dict[str, Any]] = []
     runner = Runner(out, jobs, cluster)
@@ -84,11 +86,12 @@ def calibrate(
             )
             if abs(h50 - TARGET) <= TOLERANCE:
                 break
+            inside = h50 if min(HEIGHTS) <= h50 <= max(HEIGHTS) else None  # a fit beyond the data is no guide
             if h50 < TARGET:
-                lo = scale
+                lo = (scale, inside)
             else:
-                hi = scale
-            scale = math.sqrt(lo * hi)
+                hi = (scale, inside)
+            scale = next_scale(lo, hi)
     finally:
         runner.close()
     return {
@@ -97,6 +100,17 @@ def calibrate(
         "rounds": rounds,
         "calibrated": rounds[-1]["h50_m"] is not None and abs(rounds[-1]["h50_m"] - TARGET) <= TOLERANCE,
     }
+
+
+def next_scale(lo: tuple[float, float | None], hi: tuple[float, float | None]) -> float:
+    """Where the target lies between the bracket's ends: interpolated once both have an h50, else the
+    geometric middle. Kept a tenth of the bracket inside its ends, so a bad fit cannot stall the search."""
+    (s_lo, h_lo), (s_hi, h_hi) = lo, hi
+    if h_lo is None or h_hi is None or h_hi <= h_lo:
+        return math.sqrt(s_lo * s_hi)
+    s = s_lo + (TARGET - h_lo) / (h_hi - h_lo) * (s_hi - s_lo)
+    margin = 0.1 * (s_hi - s_lo)
+    return min(s_hi - margin, max(s_lo + margin, s))
 
 
 def _header(base_file: Path, ratio: float, scale: float) -> str:

@@ -6,8 +6,8 @@ where every core should run physics; the same `Client` takes a real cluster's sc
 Workers run one trial at a time (one thread each): a trial is CPU-bound Python and pybullet.
 
 The cache is one JSON file per trial under `<out>/cache/`, named by the trial's config hash (the
-resolved compose and the vehicle file's text): an interrupted or repeated experiment resumes and
-runs only what is missing. A code change that alters results needs a fresh `--out`.
+resolved compose, the vehicle file's text and the code's sources): an interrupted or repeated
+experiment resumes and runs only what is missing, and a changed code runs everything again.
 """
 
 from __future__ import annotations

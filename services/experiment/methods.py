@@ -62,6 +62,19 @@ METHODS: dict[str, Method] = {
             "estimator.load_margin=0.25",
         ),
         _m("perwheel", "ours: the paper's detector, eq. (4) on the slipping wheel only", "estimator.method=perwheel"),
+        _m(
+            "mtte",
+            "per-wheel maximum transmissible torque (Yin, Oh, Hori 2009), the no-slip bound, no estimator",
+            "estimator.method=standard",
+            "drive.traction=mtte",
+        ),
+        _m(
+            "mtte-relaxed",
+            "as mtte, half of a wheel's acceleration allowed to be slip (relaxation 0.5)",
+            "estimator.method=standard",
+            "drive.traction=mtte",
+            "drive.mtte.relaxation=0.5",
+        ),
     )
 }
 QUICK = ("standard", "literal")

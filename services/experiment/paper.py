@@ -96,6 +96,7 @@ def slip_figures(results: list[dict[str, Any]]) -> dict[str, Any]:
         "per_group": {g: v["median"] for g, v in out["contact"]["per_group"].items()},
         "contact": out["contact"],
         "body": out["body"],
+        "max_offset_m": _median_ci([r["track"]["max_offset_m"] for r in results if r.get("track")]),
         "climbed": sum(r["climbed"] for r in results),
         "trials": len(results),
     }

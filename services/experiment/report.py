@@ -32,13 +32,21 @@ def _ci_pct(f: dict[str, Any]) -> str:
     return f"{_pct(f['median'])} [{100 * f['ci'][0]:.0f}, {100 * f['ci'][1]:.0f}]"
 
 
+def _offset(f: dict[str, Any] | None) -> str:
+    """Median of the trials' largest distance from their start line, cm, with its interval."""
+    if f is None or f["median"] is None:
+        return "n/a"
+    return f"{100 * f['median']:.1f} cm [{100 * f['ci'][0]:.1f}, {100 * f['ci'][1]:.1f}]"
+
+
 def table_md(result: dict[str, Any]) -> str:
     methods = result["methods"]
     std = methods.get("standard", {}).get("h50_m")
     lines = [
         "| method | h50 (mm) | 95 % CI (mm) | h50 / standard | h50 / wheel diameter | 125 mm climbed "
-        "| peak slip, 125 mm | mean abs slip, 125 mm | front / middle / rear peak | paired test vs standard (125 mm) |",
-        "| --- " * 10 + "|",
+        "| peak slip, 125 mm | mean abs slip, 125 mm | front / middle / rear peak | off the line, 125 mm "
+        "| paired test vs standard (125 mm) |",
+        "| --- " * 11 + "|",
     ]
     for m, r in methods.items():
         s = r["slip_125"]
@@ -49,7 +57,7 @@ def table_md(result: dict[str, Any]) -> str:
         lines.append(
             f"| {m} | {_mm(r['h50_m'])} | {_ci_mm(r['h50_ci_m'])} | {rel} | {r['h50_m'] / WHEEL_DIAMETER_M:.2f} "
             f"| {s['climbed']}/{s['trials']} | {_ci_pct(s['contact']['peak_contact'])} "
-            f"| {_ci_pct(s['contact']['mean_abs'])} | {groups} | {test_s} |"
+            f"| {_ci_pct(s['contact']['mean_abs'])} | {groups} | {_offset(s.get('max_offset_m'))} | {test_s} |"
         )
     return "\n".join(lines)
 
@@ -110,7 +118,9 @@ def write_report(out: Path, result: dict[str, Any], figures: dict[str, dict[str,
         f"{STALL_S:g} s without progress. h50 from Firth-penalised logistic regression over every trial of the "
         f"method, 95 % percentile bootstrap interval. Slip at {1000 * SLIP_HEIGHT:.0f} mm: medians over the "
         f"seeds with 95 % bootstrap intervals, wheels in contact and turning, 0.3 s moving average "
-        f"(docs/telemetry.md, Slip metrics). Paired test: exact McNemar on the same seeds at 125 mm "
+        f"(docs/telemetry.md, Slip metrics). Off the line: each trial's largest distance from the line it "
+        f"started on, which the supervisor holds (docs/kinematics.md, Holding the line). "
+        f"Paired test: exact McNemar on the same seeds at 125 mm "
         f"('x vs y': seeds only the method climbed vs only the standard climbed).",
         "",
         table_md(result),

@@ -28,6 +28,18 @@ STALL_S = 3.0  # s without progress ends a trial as failed (supervisor.stall_s)
 FIGURE_EVERY = 4  # ticks between the points kept for figures
 
 
+def _code_hash() -> bytes:
+    """SHA-256 over every Python source of the packages a trial runs, in path order."""
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for path in sorted(p for pkg in ("services", "stack", "schemas") for p in (root / pkg).rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return h.digest()
+
+
+CODE = _code_hash()
+
+
 @dataclass(frozen=True)
 class Trial:
     method: str
@@ -65,8 +77,9 @@ class Job:
 
     @property
     def key(self) -> str:
-        """The trial's config hash: its result is cached under it."""
-        h = hashlib.sha256(self.compose_json.encode() + b"\0" + self.vehicle_yaml.encode())
+        """The trial's config hash, with the code's: its result is cached under it, and a change to any
+        default or model in the code runs the trial again instead of reusing what older code measured."""
+        h = hashlib.sha256(CODE + b"\0" + self.compose_json.encode() + b"\0" + self.vehicle_yaml.encode())
         return h.hexdigest()[:20]
 
 
@@ -102,6 +115,7 @@ def measure(trial: Trial, run_dir: Path, figures: bool) -> dict[str, Any]:
         "time_s": summary["duration_s"],
         "trajectory_hash": summary["trajectory_hash"],
         "slip": summary["slip"],
+        "track": summary.get("track"),
         "c_mean": summary["c"]["mean"],
         "c_min": summary["c"]["min"],
         "c_below_1": summary["c"]["fraction_below_1"],

@@ -91,11 +91,18 @@ def summarise(rec: Recording) -> dict[str, Any]:
     slips = [rec.scalar(f"/wheels/{i}/slip") for i in range(n)]
     normals = [rec.scalar(f"/wheels/{i}/normal_force") for i in range(n)]
     vx = rec.scalar("/body/vx")
+    xs, ys, yaws = (rec.scalar(f"/body/{k}") for k in ("x", "y", "yaw"))
     for tick, (t, _) in sorted(rec.scalar("/body/pitch").items()):  # one row per body state
         row = [s[tick][1] for s in slips if tick in s]
         forces = [f[tick][1] for f in normals if tick in f]
+        place = (xs[tick][1], ys[tick][1], yaws[tick][1]) if tick in xs and tick in ys and tick in yaws else None
         summary.body(
-            tick, t, row if len(row) == n else None, forces if len(forces) == n else None, vx.get(tick, (0, None))[1]
+            tick,
+            t,
+            row if len(row) == n else None,
+            forces if len(forces) == n else None,
+            vx.get(tick, (0, None))[1],
+            place,
         )
     for tick, (_, c) in sorted(rec.scalar("/estimator/c").items()):
         summary.estimate(tick, c)

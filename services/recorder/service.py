@@ -27,6 +27,7 @@ from schemas.messages import (
     WheelStates,
 )
 from services import dataflow as df
+from services.pose import yaw
 from services.recorder.rrd import NullWriter, RrdWriter
 from services.recorder.slip_metrics import wheel_infos
 from services.recorder.summary import RunSummary, dumps, render
@@ -115,7 +116,8 @@ class Recorder(Node):
 
     def _body(self, key: str, m: BodyState) -> None:
         vx = heading_twist(m.pose, m.twist)[0] if m.pose is not None and m.twist is not None else None
-        self.summary.body(m.tick, m.t, m.slip_ratio, m.contact_forces, vx)
+        place = (m.pose[0], m.pose[1], yaw(m.pose[3:7])) if m.pose is not None else None
+        self.summary.body(m.tick, m.t, m.slip_ratio, m.contact_forces, vx, place)
         w = self.writer
         if m.link_names is not None and self.link_names is None:
             self.link_names = m.link_names
@@ -127,7 +129,7 @@ class Recorder(Node):
         for j, a in enumerate(m.link_angles or []):
             w.scalar(f"body/link_angle/{j}", m.tick, m.t, a)
         if m.pose is not None:
-            for leaf, value in zip(("x", "y", "z"), m.pose[:3], strict=True):
+            for leaf, value in zip(("x", "y", "z", "yaw"), (*m.pose[:3], place[2]), strict=True):
                 w.scalar(f"body/{leaf}", m.tick, m.t, value)
             if m.twist is not None:
                 for leaf, value in zip(("vx", "vy", "wz"), heading_twist(m.pose, m.twist), strict=True):
@@ -192,9 +194,8 @@ class Recorder(Node):
 
 def heading_twist(pose: list[float], twist: list[float]) -> tuple[float, float, float]:
     """World twist as the body sees it (x forward, y left), to compare with the commanded twist."""
-    qx, qy, qz, qw = pose[3:7]
-    yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    c, s = math.cos(yaw), math.sin(yaw)
+    psi = yaw(pose[3:7])
+    c, s = math.cos(psi), math.sin(psi)
     vx, vy = twist[0], twist[1]
     return c * vx + s * vy, -s * vx + c * vy, twist[5]
 

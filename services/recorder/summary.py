@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from services.pose import line_offset
 from services.recorder.slip_metrics import WheelInfo, slip_figures
 
 
@@ -37,6 +39,7 @@ class RunSummary:
     body_rows: dict[int, tuple[float, list[float] | None]] = field(default_factory=dict)
     contact_rows: dict[int, tuple[list[float], float]] = field(default_factory=dict)  # normal forces, body vx
     c_rows: dict[int, float] = field(default_factory=dict)
+    place_rows: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # x, y, yaw
     finished: dict[str, Any] | None = None
     finished_tick: int | None = None
     faults: list[str] = field(default_factory=list)
@@ -61,9 +64,12 @@ class RunSummary:
         slip_ratio: list[float] | None,
         contact_forces: list[float] | None = None,
         vx: float | None = None,
+        place: tuple[float, float, float] | None = None,
     ) -> None:
-        """A plant tick; slip only where there is ground truth (a sim; hardware has none)."""
+        """A plant tick; slip and place (x, y, yaw) only where there is ground truth (a sim; hardware has none)."""
         self.body_rows[tick] = (t, list(slip_ratio) if slip_ratio is not None else None)
+        if place is not None:
+            self.place_rows[tick] = place
         if contact_forces is not None and vx is not None and len(contact_forces) == self.n_wheels:
             self.contact_rows[tick] = (list(contact_forces), vx)
 
@@ -115,7 +121,19 @@ class RunSummary:
                 "mean": sum(cs) / len(cs) if cs else None,
                 "fraction_below_1": sum(c < 1.0 for c in cs) / len(cs) if cs else None,
             },
+            "track": self._track(ticks),
             "trajectory_hash": combine(hashes),
+        }
+
+    def _track(self, ticks: list[int]) -> dict[str, float] | None:
+        """How far the body left the line it started on: what decides a climb when the heading drifts."""
+        places = [self.place_rows[t] for t in ticks if t in self.place_rows]
+        if not places:
+            return None
+        x0, y0, psi0 = places[0]
+        return {
+            "max_offset_m": max(abs(line_offset((x0, y0), psi0, x, y)) for x, y, _ in places),
+            "max_heading_error_rad": max(abs(math.remainder(psi - psi0, math.tau)) for _, _, psi in places),
         }
 
     def _filtered(self, ticks: list[int]) -> dict[str, Any] | None:
@@ -159,6 +177,11 @@ def render(result: dict[str, Any]) -> str:
                 f"slip, wheels in contact and turning, {label}: peak {_pct(f['peak_contact'])}  "
                 f"mean |S| {_pct(f['mean_abs'])}  per group: {groups}"
             )
+    if (track := result.get("track")) is not None:
+        lines.append(
+            f"off the start line: at most {100 * track['max_offset_m']:.1f} cm, "
+            f"{math.degrees(track['max_heading_error_rad']):.1f} deg of heading"
+        )
     if c["min"] is not None:
         below = 100 * c["fraction_below_1"]
         lines.append(f"c: min {c['min']:.3f}  mean {c['mean']:.3f}  below 1 for {below:.1f}% of ticks")

@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReferences
 from services import dataflow as df
+from services.supervisor.track import Line, TrackSettings, correction, line_from
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import EventBudget, Input, Node, NodeContext, Output
 
@@ -42,6 +43,11 @@ class Settings(BaseModel):
     rate_filter: float = Field(0.2, gt=0, le=1, description="low-pass factor on link and pitch rates")
     max_command_speed: float = Field(2.0, gt=0, description="m/s; an operator's body command beyond it is refused")
     max_command_yaw_rate: float = Field(4.0, gt=0, description="rad/s; the same for its yaw rate")
+    hold_line: TrackSettings | None = Field(
+        default_factory=TrackSettings,
+        description="heading and cross-track feedback on a straight mission's twist, from the body pose "
+        "(services.supervisor.track); null = open loop. Off while an operator commands the twist",
+    )
     kinematics: Literal["flat", "configuration", "rates"] = Field(
         "rates", description="flat: ignore the links; configuration: link angles; rates: angles and their rates"
     )
@@ -77,6 +83,7 @@ class Supervisor(Node):
         self.stalled = False
         self.progress: tuple[float, list[tuple[float, float]], float] | None = None  # best travel, link range, t
         self.z0: float | None = None
+        self.line: Line | None = None  # the straight line the mission holds, from the first pose
         self.prev: BodyState | None = None
         self.rates: list[float] | None = None
         self.pitch_rate = 0.0
@@ -141,7 +148,7 @@ class Supervisor(Node):
         if body.t + 1e-9 >= self.next_progress_t:
             self.next_progress_t += PROGRESS_EVERY_S
             self.emit("progress", f"t {body.t:5.1f} s  {self.phase:<8}  travelled {travelled:+.3f} m", tick=tick)
-        vx, vy, wz = self._twist(inputs["command"])
+        vx, vy, wz = self._held(body, *self._twist(inputs["command"]))
         kin = self.s.kinematics
         refs = wheel_speeds(
             self.vehicle,
@@ -176,6 +183,17 @@ class Supervisor(Node):
             return self.command.vx, self.command.vy, self.command.wz
         vx, vy, wz = self.twist
         return vx, vy, wz
+
+    def _held(self, body: BodyState, vx: float, vy: float, wz: float) -> tuple[float, float, float]:
+        """A straight mission's twist with the line-holding correction; a turning one's or an operator's
+        as commanded (the line would fight the turn)."""
+        straight = self.twist[1] == 0.0 and self.twist[2] == 0.0
+        if self.s.hold_line is None or body.pose is None or self.command is not None or not straight:
+            return vx, vy, wz
+        if self.line is None:
+            self.line = line_from(body.pose)
+        dvx, dvy, dwz = correction(self.line, body.pose, self.s.hold_line)
+        return vx + dvx, vy + dvy, wz + dwz
 
     def _refuse(self, why: str, tick: int | None = None) -> None:
         self.refused += 1
