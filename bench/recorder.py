@@ -36,7 +36,8 @@ from schemas.messages import (
 )
 from stack import keys
 from stack.compose import load
-from stack.runner import SEQ, SeqStamper
+from stack.node import SeqStamper
+from stack.runner import SEQ
 from stack.session import open_router
 
 ROOT = Path(__file__).resolve().parents[1]

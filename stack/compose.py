@@ -17,6 +17,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
 from stack import dataflow
+from stack.node import Node, NodeContext
 
 
 class ComposeError(Exception):
@@ -227,6 +228,21 @@ def process_graph(compose: Compose) -> dataflow.Graph:
         for name, svc in compose.services.items()
     }
     return dataflow.graph(dataflow.load_flow(compose.dataflow), roles)
+
+
+def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Node:
+    """A service's node, replica `index`, with its settings validated: what both runtimes step."""
+    spec = compose.services[service]
+    module = importlib.import_module(spec.module)
+    ctx = NodeContext(
+        service=service,
+        index=index,
+        replicas=spec.replicas,
+        settings=module.Settings.model_validate(spec.settings),
+        compose=compose,
+        run_dir=run_dir,
+    )
+    return module.build(ctx)
 
 
 def service_module(path: Path, name: str, svc: Service) -> ModuleType:

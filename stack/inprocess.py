@@ -14,11 +14,9 @@ from typing import Any
 from schemas.base import Message
 from schemas.messages import Event, RunInfo
 from stack import keys
-from stack.compose import Compose
+from stack.compose import Compose, build_node
 from stack.gate import TickGate
-from stack.node import Node, Outputs, make_event, output_keys, routed
-from stack.runner import SeqStamper
-from stack.worker import build_node
+from stack.node import Node, Outputs, SeqStamper, make_event, output_keys, routed
 
 
 class InprocessError(RuntimeError):

@@ -166,6 +166,18 @@ def routed(out_keys: dict[str, str], outputs: Outputs) -> Iterator[tuple[str, Me
         yield out_keys[name], msg
 
 
+class SeqStamper:
+    """Per-key sequence numbers in the attachment, so a recorder can count gaps."""
+
+    def __init__(self) -> None:
+        self._next: dict[str, int] = {}
+
+    def __call__(self, key: str) -> int:
+        n = self._next.get(key, 0)
+        self._next[key] = n + 1
+        return n
+
+
 @dataclass
 class Stats:
     steps: int = 0

@@ -25,7 +25,7 @@ from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.gate import TickGate
 from stack.latency import LoopLatency
-from stack.node import EventBudget, Input, Node, Outputs, Stats, make_event, output_keys, routed
+from stack.node import EventBudget, Input, Node, Outputs, SeqStamper, Stats, make_event, output_keys, routed
 
 log = logging.getLogger("holostep.runner")
 
@@ -41,18 +41,6 @@ RESEND_EVENTS = EventBudget(in_full=20)
 # Zenoh thread was acted on 0.43 s later with waits up to the lockstep timeout, 0.05 s with these).
 SIGNAL_CHECK_S = 0.25
 EXIT_STOP_TIMEOUT = 3
-
-
-class SeqStamper:
-    """Per-key sequence numbers in the attachment, so a recorder can count gaps."""
-
-    def __init__(self) -> None:
-        self._next: dict[str, int] = {}
-
-    def __call__(self, key: str) -> int:
-        n = self._next.get(key, 0)
-        self._next[key] = n + 1
-        return n
 
 
 class NodeRunner:

@@ -6,7 +6,6 @@ crash, and it is reported as a critical event before the process exits non-zero.
 
 from __future__ import annotations
 
-import importlib
 import json
 import logging
 import os
@@ -15,26 +14,12 @@ import time
 from pathlib import Path
 
 from stack import keys, logs, security
-from stack.compose import Compose
-from stack.node import Node, NodeContext, NodeStartError
+from stack.compose import Compose, build_node
+from stack.node import NodeStartError
 from stack.runner import NodeRunner
 from stack.session import open_node
 
 log = logging.getLogger("holostep.worker")
-
-
-def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Node:
-    spec = compose.services[service]
-    module = importlib.import_module(spec.module)
-    ctx = NodeContext(
-        service=service,
-        index=index,
-        replicas=spec.replicas,
-        settings=module.Settings.model_validate(spec.settings),
-        compose=compose,
-        run_dir=run_dir,
-    )
-    return module.build(ctx)
 
 
 def write_stats(run_dir: Path, runner: NodeRunner) -> None:

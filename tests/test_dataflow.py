@@ -13,9 +13,8 @@ import yaml
 from schemas.messages import WheelStates
 from services import dataflow as df
 from stack.cli import main
-from stack.compose import ComposeError, load, process_graph
+from stack.compose import ComposeError, build_node, load, process_graph
 from stack.dataflow import Dataflow, Topic, Use
-from stack.worker import build_node
 
 STEP = "compose/step125.yaml"
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -13,7 +15,7 @@ import zenoh
 from schemas.codec import decode, encode
 from schemas.messages import Event, SlipEstimate, WheelCommand
 from stack.session import open_client
-from tests.conftest import alive, holostep, pids, start_holostep, trajectory_hash, wait_for_line
+from tests.conftest import ROOT, alive, holostep, pids, start_holostep, trajectory_hash, wait_for_line
 
 TOY = "tests/compose/toy.yaml"
 pytestmark = pytest.mark.slow
@@ -127,3 +129,10 @@ def test_malformed_payloads_are_rejected_counted_and_the_node_keeps_stepping(tmp
     assert rejected.get(("wheels/state", "agent.3")) == per_key
     assert rejected.get(("toy/gain", "agent.3")) == per_key + 1
     assert finished and finished[0].data["ok"]
+
+
+def test_the_in_process_runtime_imports_nothing_of_zenoh():
+    """The reference run composes nodes without a transport; importing Zenoh there would hide a
+    dependency of the twin on the thing it is the twin of."""
+    code = "import sys, stack.inprocess; sys.exit('zenoh' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0

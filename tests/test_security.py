@@ -18,9 +18,8 @@ import zenoh
 from schemas.codec import encode
 from schemas.messages import WheelCommand
 from stack import keys, security
-from stack.compose import load
+from stack.compose import build_node, load
 from stack.session import config
-from stack.worker import build_node
 from tests.conftest import holostep, start_holostep, wait_for_line
 
 FLAT = "compose/flat.yaml"
