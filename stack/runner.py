@@ -44,6 +44,9 @@ EXIT_STOP_TIMEOUT = 3
 
 
 class NodeRunner:
+    """What both loops share: the wiring, publishing, telemetry, events and shutdown. The loop itself
+    is `LockstepRunner` or `RealtimeRunner` (`runner_for(mode)`)."""
+
     def __init__(
         self,
         node: Node,
@@ -245,17 +248,58 @@ class NodeRunner:
         if self.stop.is_set():
             return
         self.node.activate()
-        if self.mode == "lockstep":
-            self._run_lockstep()
-        else:
-            self._run_realtime()
+        self._loop()
+
+    def _loop(self) -> None:
+        raise NotImplementedError
 
     def _wait_start(self) -> None:
         with self.cond:
             while not self.started.is_set() and not self.stop.is_set():
                 self.cond.wait(SIGNAL_CHECK_S)
 
-    def _run_lockstep(self) -> None:
+    # ---- shutdown -----------------------------------------------------------------------
+    def request_stop(self, *_: Any) -> None:
+        if not self.stop.is_set():
+            # With its router gone (a SIGKILLed launcher) a Zenoh undeclare or close can block;
+            # a node asked to stop must stop all the same.
+            watchdog = threading.Timer(SHUTDOWN_GRACE_S, os._exit, (EXIT_STOP_TIMEOUT,))
+            watchdog.daemon = True
+            watchdog.start()
+        self.stop.set()
+        with self.cond:
+            self.cond.notify_all()
+
+    def install_signals(self) -> None:
+        signal.signal(signal.SIGINT, self.request_stop)
+        signal.signal(signal.SIGTERM, self.request_stop)
+
+    def close(self) -> None:
+        self._flush_telemetry()  # first: a node.close() that fails (a bus gone) must not lose it
+        try:
+            try:
+                self.node.deactivate()
+            finally:
+                self.node.close()
+        finally:
+            stats = self.stats
+            self.emit(
+                "node.stopped", "", steps=stats.steps, rejected=stats.rejected, faults=stats.faults, resent=stats.resent
+            )
+            self._events.put(None)
+            self._event_thread.join(timeout=2.0)
+            for entity in reversed(self._entities):
+                entity.undeclare()
+            for pub in self._publishers.values():
+                pub.undeclare()
+
+
+class LockstepRunner(NodeRunner):
+    """Tick k steps once every waited input of tick k - delay is in (stack.gate); a missing one past
+    the timeout is one fault and the node's safe action, and the last outputs are put again every
+    RESEND_S while it waits."""
+
+    def _loop(self) -> None:
         k = 0
         while (inputs := self._await_tick(k)) is not None:
             self.publish(self.node.step(k, inputs))
@@ -321,7 +365,11 @@ class NodeRunner:
         self.emit("fault.timeout", reason, level="critical", tick=k, missing=missing)
         self.publish(self.node.on_fault(k, reason), flush=True)  # the recording shows the safe state now
 
-    def _run_realtime(self) -> None:
+
+class RealtimeRunner(NodeRunner):
+    """The wall clock: the plant steps every period, the others on their trigger, each with the newest inputs."""
+
+    def _loop(self) -> None:
         """Triggered nodes step on their trigger and carry its tick, so a fan-in downstream can
         match one tick's set; untriggered nodes (the plant) run on the clock and count ticks."""
         has_trigger = any(inp.trigger for inp in self.node.inputs)
@@ -354,37 +402,6 @@ class NodeRunner:
             if not has_trigger:
                 k += 1
 
-    # ---- shutdown -----------------------------------------------------------------------
-    def request_stop(self, *_: Any) -> None:
-        if not self.stop.is_set():
-            # With its router gone (a SIGKILLed launcher) a Zenoh undeclare or close can block;
-            # a node asked to stop must stop all the same.
-            watchdog = threading.Timer(SHUTDOWN_GRACE_S, os._exit, (EXIT_STOP_TIMEOUT,))
-            watchdog.daemon = True
-            watchdog.start()
-        self.stop.set()
-        with self.cond:
-            self.cond.notify_all()
 
-    def install_signals(self) -> None:
-        signal.signal(signal.SIGINT, self.request_stop)
-        signal.signal(signal.SIGTERM, self.request_stop)
-
-    def close(self) -> None:
-        self._flush_telemetry()  # first: a node.close() that fails (a bus gone) must not lose it
-        try:
-            try:
-                self.node.deactivate()
-            finally:
-                self.node.close()
-        finally:
-            stats = self.stats
-            self.emit(
-                "node.stopped", "", steps=stats.steps, rejected=stats.rejected, faults=stats.faults, resent=stats.resent
-            )
-            self._events.put(None)
-            self._event_thread.join(timeout=2.0)
-            for entity in reversed(self._entities):
-                entity.undeclare()
-            for pub in self._publishers.values():
-                pub.undeclare()
+def runner_for(mode: str) -> type[NodeRunner]:
+    return LockstepRunner if mode == "lockstep" else RealtimeRunner

@@ -16,7 +16,7 @@ from pathlib import Path
 from stack import keys, logs, security
 from stack.compose import Compose, build_node
 from stack.node import NodeStartError
-from stack.runner import NodeRunner
+from stack.runner import NodeRunner, runner_for
 from stack.session import open_node
 
 log = logging.getLogger("holostep.worker")
@@ -68,7 +68,7 @@ def main(argv: list[str]) -> int:
         extra = security.client_config(run_dir, node.ctx.node_id)
     endpoints = _router_endpoints(run_dir, compose.timeouts.ready_s)
     session = open_node(compose.router.session, endpoints, compose.router.multicast, extra, compose.timeouts.lease_ms)
-    runner = NodeRunner(
+    runner = runner_for(compose.mode)(
         node,
         session,
         robot=compose.robot_name,

@@ -20,7 +20,7 @@ from schemas.codec import encode
 from schemas.messages import RunInfo, WheelCommand, WheelStates
 from stack import keys, runner
 from stack.node import Input, Node, NodeContext, Output
-from stack.runner import NodeRunner
+from stack.runner import LockstepRunner, NodeRunner
 from stack.session import open_client, open_router
 
 ROBOT = "resend"
@@ -51,7 +51,7 @@ class Consumer(Node):
 def start_node(cls: type[Node], name: str, endpoint: str, run_dir: Path, timeout_s: float):
     ctx = NodeContext(service=name, index=0, replicas=1, settings=None, compose=None, run_dir=run_dir)
     session = open_client([endpoint])
-    node_runner = NodeRunner(cls(ctx), session, ROBOT, "lockstep", 100.0, timeout_s, timeout_s)
+    node_runner = LockstepRunner(cls(ctx), session, ROBOT, "lockstep", 100.0, timeout_s, timeout_s)
     node_runner.declare()
     thread = threading.Thread(target=node_runner.run, daemon=True)
     thread.start()
