@@ -28,7 +28,11 @@ PLANT, DRIVE, ESTIMATOR, SUPERVISOR, RECORDER = "plant", "drive", "estimator", "
 WHEEL_STATES = Topic("wheels/state", WheelStates, PLANT, about="every wheel's angle, speed and load")
 BODY_STATE = Topic("body/state", BodyState, PLANT, about="link angles, pitch, roll; pose and contacts in a sim")
 WHEEL_COMMAND = Topic(
-    "wheel/{i}/command", WheelCommand, DRIVE, about="a wheel's torque, and its v_ref, v and load for the estimator"
+    "wheel/{i}/command",
+    WheelCommand,
+    DRIVE,
+    origin="wheel",  # drive i puts only wheel i's command: one claiming another wheel is refused
+    about="a wheel's torque, and its v_ref, v and load for the estimator",
 )
 SLIP_ESTIMATE = Topic("slip/estimate", SlipEstimate, ESTIMATOR, about="the factor c (or one per wheel)")
 WHEEL_REFERENCES = Topic("wheels/ref", WheelReferences, SUPERVISOR, about="rim speed references, torque off")

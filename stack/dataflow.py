@@ -27,6 +27,7 @@ class Topic:
     type: type[Message]
     producer: str  # role
     period: int | None = 1  # control ticks between messages; None: whenever a person sends one
+    origin: str | None = None  # a message field naming its producer's replica: it must equal the key's {i}
     about: str = ""
 
     @property

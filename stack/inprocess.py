@@ -16,7 +16,7 @@ from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.compose import Compose, build_node
 from stack.gate import TickGate
-from stack.node import Node, Outputs, SeqStamper, make_event, output_keys, routed
+from stack.node import Node, Outputs, SeqStamper, forged, make_event, output_keys, routed
 
 
 class InprocessError(RuntimeError):
@@ -65,7 +65,8 @@ class Bus:
     def deliver(self, rel: str, msg: Message, output: bool = False) -> None:
         inputs, watchers = self._route(rel)
         for gate, name in inputs:
-            gate.offer(name, rel, msg)
+            if forged(gate.inputs[name], rel, msg) is None:  # never in a run of honest nodes; kept for parity
+                gate.offer(name, rel, msg)
         seq = self.stamp(rel)
         for node in (self.telemetry_watchers + watchers) if output else watchers:
             node.on_message(rel, msg, seq)

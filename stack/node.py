@@ -51,6 +51,8 @@ class Input:
     max_age: float | None = None
     partial: bool = False
     operator: bool = False  # put by a person's tool (e-stop, resume), never by a node: --secure's operator user
+    template: str | None = None  # the producer's key with its {i}, where `origin` is checked against it
+    origin: str | None = None  # the message field that must equal the {i} of the key it arrived on
 
     @classmethod
     def of(cls, flow: Dataflow, topic: Topic, consumer: str, name: str, **runtime: Any) -> Input:
@@ -58,8 +60,16 @@ class Input:
         declaration; `runtime` takes what only the running node knows (trigger, count, max_age, ...)."""
         use = flow.use(topic, consumer)
         operator = topic.producer == OPERATOR
+        origin = {"template": topic.key, "origin": topic.origin} if topic.origin else {}
         return cls(
-            name, topic.type, topic.pattern, delay=use.delay, waited=not use.latest, operator=operator, **runtime
+            name,
+            topic.type,
+            topic.pattern,
+            delay=use.delay,
+            waited=not use.latest,
+            operator=operator,
+            **origin,
+            **runtime,
         )
 
 
@@ -153,6 +163,21 @@ def make_event(
 ) -> Event:
     """What `Node.emit` sends, built the same way by both runtimes."""
     return Event(source=source, kind=kind, level=level, text=text, wall_time=time.time(), tick=tick, data=data)
+
+
+def forged(inp: Input, key: str, msg: Message) -> str | None:
+    """Why a message's claim about its producer disagrees with the key it came on (relative), or None.
+
+    Drive 6 may put on wheel/6/command only; what it says inside (wheel=3) must agree, or a
+    compromised drive could command another wheel while the ACL lets its put through."""
+    if inp.origin is None or inp.template is None:
+        return None
+    parts, chunks = inp.template.split("/"), key.split("/")
+    index = next((c for p, c in zip(parts, chunks, strict=False) if p == "{i}"), None)
+    claimed = getattr(msg, inp.origin, None)
+    if index is None or len(parts) != len(chunks) or str(claimed) != index:
+        return f"{inp.origin}={claimed} on {key}"
+    return None
 
 
 def output_keys(node: Node) -> dict[str, str]:

@@ -25,7 +25,18 @@ from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.gate import TickGate
 from stack.latency import LoopLatency
-from stack.node import EventBudget, Input, Node, Outputs, SeqStamper, Stats, make_event, output_keys, routed
+from stack.node import (
+    EventBudget,
+    Input,
+    Node,
+    Outputs,
+    SeqStamper,
+    Stats,
+    forged,
+    make_event,
+    output_keys,
+    routed,
+)
 
 log = logging.getLogger("holostep.runner")
 
@@ -122,6 +133,9 @@ class NodeRunner:
             except SchemaError as exc:
                 self._reject(key, str(exc))
                 return
+            if (claim := forged(inp, keys.relative(self.robot, key), msg)) is not None:
+                self._reject(key, f"forged origin: {claim}", kind="input.forged")
+                return
             with self.cond:
                 self.stats.received[key] = self.stats.received.get(key, 0) + 1
                 if self.loop is not None and inp.name == self.loop_input:
@@ -178,12 +192,12 @@ class NodeRunner:
         with self.cond:
             self.cond.notify_all()
 
-    def _reject(self, key: str, why: str) -> None:
+    def _reject(self, key: str, why: str, kind: str = "input.rejected") -> None:
         with self.cond:
             n = self.stats.rejected.get(key, 0) + 1
             self.stats.rejected[key] = n
         if REJECT_EVENTS.allows(n):
-            self.emit("input.rejected", f"{key}: {why}", level="warning", key=key, count=n)
+            self.emit(kind, f"{key}: {why}", level="warning", key=key, count=n)
 
     # ---- publishing ---------------------------------------------------------------------
     def emit(self, kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:

@@ -92,3 +92,16 @@ def test_a_flow_with_a_topic_twice_or_a_use_of_an_undeclared_one_is_refused():
         Dataflow(topics=(), uses=(Use(t, "drive"),))
     with pytest.raises(KeyError, match="does not consume"):
         df.FLOW.use(df.BODY_STATE, df.DRIVE)
+
+
+def test_a_claim_of_another_replica_than_the_key_says_is_forged():
+    from schemas.messages import WheelCommand
+    from stack.node import Input, forged
+
+    inp = Input.of(df.FLOW, df.WHEEL_COMMAND, df.ESTIMATOR, "reports", count=7)
+    honest = WheelCommand(tick=0, wheel=6, torque=0.0, v_ref=0.0, v=0.0, tau=0.0)
+    assert forged(inp, "wheel/6/command", honest) is None
+    assert forged(inp, "wheel/3/command", honest) == "wheel=6 on wheel/3/command"
+    assert forged(inp, "wheel/6/command/extra", honest) is not None  # not the declared key at all
+    plain = Input.of(df.FLOW, df.WHEEL_STATES, df.DRIVE, "state")  # no origin declared: nothing to check
+    assert forged(plain, "wheels/state", honest) is None

@@ -188,6 +188,52 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
     )
 
 
+class Insider(Rogue):
+    """Drive 6's own login, putting only on its own key (the ACL lets that through), but claiming
+    wheel 3 inside: a compromised drive commanding another wheel."""
+
+    def run(self) -> None:
+        endpoint = json.loads(self.run_dir_file("router.json").read_text())["endpoints"][0]
+        self.run_dir_file(f"{security.SECURE_DIR}/{security.USERS}")
+        session = self._open(endpoint, "drive.6", "drive.6", security.password(self.dir, "drive.6"))
+        if session is None:
+            return
+        pub = session.declare_publisher(keys.absolute("flat", "wheel/6/command"))
+        tick = 0
+        while not self.stop.is_set():
+            forged = WheelCommand(tick=tick % 400, wheel=3, torque=-TORQUE_LIMIT, v_ref=0.0, v=0.0, tau=TORQUE_LIMIT)
+            payload, encoding = encode(forged)
+            pub.put(payload, encoding=encoding)
+            self.sent += 1
+            tick += 1
+            time.sleep(1.0 / ROUNDS_PER_S)
+        session.close()
+
+
+@pytest.mark.slow  # two runs, about 20 s here
+def test_a_drive_claiming_another_wheel_on_its_own_key_is_refused_and_changes_nothing(tmp_path, reap):
+    clean = holostep("run", FLAT, *SHORT, "--inprocess", "--run-dir", str(tmp_path / "clean"))
+    assert clean.returncode == 0, clean.stderr[-2000:]
+    reference = json.loads((tmp_path / "clean" / "summary.json").read_text())["trajectory_hash"]
+    run = tmp_path / "insider"
+    insider = Insider(run, secure=True)
+    insider.start()
+    proc = start_holostep("up", FLAT, *SHORT, "--secure", "--run-dir", str(run))
+    reap.append(proc)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        insider.stop.set()
+        insider.join(timeout=10)
+    assert proc.returncode == 0, out[-3000:]
+    assert insider.opened == ["drive.6"] and insider.sent > 1_000, (insider.opened, insider.sent)
+    assert json.loads((run / "summary.json").read_text())["trajectory_hash"] == reference
+    for consumer in ("sim", "estimator"):  # both take wheel/6/command: both refuse the forgery, counted
+        stats = json.loads((run / "stats" / f"{consumer}.json").read_text())
+        assert stats["rejected"].get("holostep/flat/wheel/6/command", 0) > 100, (consumer, stats["rejected"])
+    assert "input.forged" in out and "wheel=3 on wheel/6/command" in out, out[-3000:]
+
+
 def test_estop_reaches_a_secure_run_as_the_operator_only(tmp_path, reap):
     run = tmp_path / "run"
     proc = start_holostep("up", FLAT, "--secure", "--set", "supervisor.duration_s=60", "--run-dir", str(run))
