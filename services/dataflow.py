@@ -67,4 +67,5 @@ FLOW = Dataflow(
         Use(RESUME, SUPERVISOR, latest=True),
     ),
     watchers=(RECORDER,),
+    finisher=SUPERVISOR,  # the mission ends a run; a run.finished from anyone else is refused
 )

@@ -219,6 +219,20 @@ def flow_problems(module: str, roles: dict[str, tuple[str | None, int]]) -> list
     return [*wrong, *dataflow.graph(flow, roles).missing]
 
 
+def finishers(compose: Compose) -> set[str] | None:
+    """The node ids whose run.finished ends the run: the declared finisher role's; None without one."""
+    if compose.dataflow is None:
+        return None
+    role = dataflow.load_flow(compose.dataflow).finisher
+    if role is None:
+        return None
+    return {
+        node_id
+        for service, _, node_id in compose.node_ids()
+        if getattr(importlib.import_module(compose.services[service].module), "ROLE", None) == role
+    }
+
+
 def process_graph(compose: Compose) -> dataflow.Graph:
     """The loaded set's nodes and edges from its declared dataflow (load has checked both exist)."""
     if compose.dataflow is None:

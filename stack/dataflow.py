@@ -52,6 +52,7 @@ class Dataflow:
     topics: tuple[Topic, ...]
     uses: tuple[Use, ...]
     watchers: tuple[str, ...] = ()  # roles that see every node's outputs as telemetry instead of edges
+    finisher: str | None = None  # the role whose run.finished event ends a run: the mission's owner
 
     def __post_init__(self) -> None:
         keys = [t.key for t in self.topics]
@@ -70,7 +71,8 @@ class Dataflow:
         raise KeyError(f"{consumer} does not consume {topic.key} in the declared dataflow")
 
     def roles(self) -> set[str]:
-        return {t.producer for t in self.topics} | {u.consumer for u in self.uses} | set(self.watchers)
+        named = {self.finisher} if self.finisher else set()
+        return {t.producer for t in self.topics} | {u.consumer for u in self.uses} | set(self.watchers) | named
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,16 @@ class Graph:
             "edges": [vars(e) for e in self.edges],
             "missing": list(self.missing),
         }
+
+
+def refused_event(node: str, source: str, kind: str, finishers: set[str] | None) -> str | None:
+    """Why an event that came on event/<node> must not count, or None: its source must be the node
+    whose key it came on, and only the mission's owner may end the run (None: no owner declared)."""
+    if source != node:
+        return f"an event from {source!r} on {node}'s key"
+    if kind == "run.finished" and finishers is not None and node not in finishers:
+        return f"run.finished from {node}: only {', '.join(sorted(finishers)) or 'no node'} ends the run"
+    return None
 
 
 def load_flow(module: str) -> Dataflow:

@@ -14,7 +14,7 @@ from typing import Any
 from schemas.base import Message
 from schemas.messages import Event, RunInfo
 from stack import keys
-from stack.compose import Compose, build_node
+from stack.compose import Compose, build_node, finishers
 from stack.gate import TickGate
 from stack.node import Node, Outputs, SeqStamper, forged, make_event, output_keys, routed
 
@@ -44,8 +44,9 @@ class Bus:
     """Zenoh's routing without Zenoh: a node's outputs reach the inputs whose patterns match and
     every telemetry watcher; other keys (events, run/start) reach the watchers that name them."""
 
-    def __init__(self, slots: list[_Slot]) -> None:
+    def __init__(self, slots: list[_Slot], finishers: set[str] | None = None) -> None:
         self.slots = slots
+        self.finishers = finishers
         self.telemetry_watchers = [s.node for s in slots if s.node.watches_telemetry]
         self.stamp = SeqStamper()
         self.events: list[Event] = []
@@ -79,7 +80,8 @@ class Bus:
         def emit(kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:
             event = make_event(node_id, kind, text, level, tick, **data)
             self.events.append(event)
-            if kind == "run.finished" and self.finished is None:
+            owner = self.finishers is None or node_id in self.finishers
+            if kind == "run.finished" and self.finished is None and owner:
                 self.finished = event
             self.deliver(f"{keys.EVENTS}/{node_id}", event)
 
@@ -95,7 +97,7 @@ def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None 
         patterns = [(inp.name, inp.key.format(i=index)) for inp in node.inputs]
         out_keys = output_keys(node)
         slots.append(_Slot(node, TickGate(node.inputs), patterns, out_keys))
-    bus = Bus(slots)
+    bus = Bus(slots, finishers(compose))
     for slot in slots:
         slot.node.emit = bus.emitter(slot.node.ctx.node_id)
     steppers = [s for s in slots if s.node.inputs or s.node.outputs]

@@ -25,8 +25,9 @@ import zenoh
 from schemas.codec import SchemaError, decode, encode
 from schemas.messages import Event, RunInfo
 from stack import hosts, keys, security
-from stack.compose import Compose
-from stack.node import make_event
+from stack.compose import Compose, finishers
+from stack.dataflow import refused_event
+from stack.node import EventBudget, make_event
 from stack.session import open_client, open_router
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -53,6 +54,9 @@ def _die_with_parent() -> None:
     libc = ctypes.CDLL("libc.so.6", use_errno=True)
     libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     os.setpgid(0, 0)  # own process group: a terminal's Ctrl-C reaches the launcher, which stops us in order
+
+
+REFUSED_EVENTS = EventBudget(in_full=20)  # a forger's flood must not become a flood of lines
 
 
 @dataclass
@@ -95,6 +99,8 @@ class Launcher:
         self.rejoining: set[str] = set()  # restarted; they get run/start again once their token is up
         self.start_message: tuple[bytes, zenoh.Encoding] | None = None
         self.hung: set[str] = set()  # lost their token while running; killed so their restart policy applies
+        self.finishers = finishers(compose)  # whose run.finished ends the run (the mission's owner)
+        self.refused_events = 0
 
     # ---- start --------------------------------------------------------------------------
     def run(self) -> int:
@@ -297,6 +303,12 @@ class Launcher:
         try:
             event = decode(sample.payload.to_bytes(), sample.encoding, Event)
         except SchemaError:
+            return
+        why = refused_event(str(sample.key_expr).rsplit("/", 1)[-1], event.source, event.kind, self.finishers)
+        if why is not None:
+            self.refused_events += 1
+            if REFUSED_EVENTS.allows(self.refused_events):
+                self.echo(f"holostep: refused {why} (count {self.refused_events})")
             return
         if event.level in ("warning", "error", "critical") or event.kind in ("run.finished", "progress"):
             self.echo(f"{event.source:>12} ! {event.level} {event.kind} {event.text}")

@@ -19,6 +19,7 @@ from schemas.codec import encode
 from schemas.messages import WheelCommand
 from stack import keys, security
 from stack.compose import build_node, load
+from stack.node import make_event
 from stack.session import config
 from tests.conftest import holostep, start_holostep, wait_for_line
 
@@ -232,6 +233,46 @@ def test_a_drive_claiming_another_wheel_on_its_own_key_is_refused_and_changes_no
         stats = json.loads((run / "stats" / f"{consumer}.json").read_text())
         assert stats["rejected"].get("holostep/flat/wheel/6/command", 0) > 100, (consumer, stats["rejected"])
     assert "input.forged" in out and "wheel=3 on wheel/6/command" in out, out[-3000:]
+
+
+class FinishForger(Rogue):
+    """Drive 0's own login, putting on its own event key a run.finished that says the climb succeeded."""
+
+    def run(self) -> None:
+        endpoint = json.loads(self.run_dir_file("router.json").read_text())["endpoints"][0]
+        self.run_dir_file(f"{security.SECURE_DIR}/{security.USERS}")
+        session = self._open(endpoint, "drive.0", "drive.0", security.password(self.dir, "drive.0"))
+        if session is None:
+            return
+        pub = session.declare_publisher(keys.absolute("flat", "event/drive.0"))
+        while not self.stop.wait(0.02):
+            finish = make_event("drive.0", "run.finished", "climbed the step", tick=1, ok=True, climbed=True)
+            payload, encoding = encode(finish)
+            pub.put(payload, encoding=encoding)
+            self.sent += 1
+        session.close()
+
+
+@pytest.mark.slow  # two runs, about 20 s here
+def test_a_run_finished_from_a_node_that_does_not_own_the_mission_is_refused(tmp_path, reap):
+    clean = holostep("run", FLAT, *SHORT, "--inprocess", "--run-dir", str(tmp_path / "clean"))
+    assert clean.returncode == 0, clean.stderr[-2000:]
+    reference = json.loads((tmp_path / "clean" / "summary.json").read_text())
+    run = tmp_path / "forged"
+    forger = FinishForger(run, secure=True)
+    forger.start()
+    proc = start_holostep("up", FLAT, *SHORT, "--secure", "--run-dir", str(run))
+    reap.append(proc)
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        forger.stop.set()
+        forger.join(timeout=10)
+    assert proc.returncode == 0 and forger.sent > 10, (forger.sent, out[-3000:])
+    assert "refused run.finished from drive.0: only supervisor ends the run" in out, out[-3000:]
+    assert "run finished (ok): drive done" in out, out[-3000:]  # the supervisor's own, at the mission's end
+    got = json.loads((run / "summary.json").read_text())
+    assert (got["ticks"], got["trajectory_hash"]) == (reference["ticks"], reference["trajectory_hash"])
 
 
 def test_estop_reaches_a_secure_run_as_the_operator_only(tmp_path, reap):
