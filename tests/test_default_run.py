@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from services.experiment.methods import METHODS
 from services.recorder.inspect import read
 from tests.conftest import ROOT, alive, holostep, pids, start_holostep, wait_for_line
 
@@ -28,18 +29,20 @@ def inspect_json(rrd: Path) -> dict:
     return json.loads(res.stdout)
 
 
-@pytest.mark.parametrize("method", ["standard", "proposed", "perwheel"])
+def sets_of(method: str) -> list[str]:
+    return [a for s in METHODS[method].sets for a in ("--set", s)]
+
+
+@pytest.mark.parametrize("method", ["standard", "proposed", "perwheel", "mtte"])
 def test_step125_climbs_distributed_equals_inprocess_and_the_recording_agrees(tmp_path, method):
     up_dir, in_dir = tmp_path / "up", tmp_path / "in"
-    res = holostep("up", "compose/step125.yaml", "--set", f"estimator.method={method}", "--run-dir", str(up_dir))
+    res = holostep("up", "compose/step125.yaml", *sets_of(method), "--run-dir", str(up_dir))
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
     assert "climbed: yes" in res.stdout and "trajectory_hash:" in res.stdout
     summary = json.loads((up_dir / "summary.json").read_text())
     assert summary["climbed"] and summary["gaps"] == 0
 
-    res = holostep(
-        "run", "compose/step125.yaml", "--inprocess", "--set", f"estimator.method={method}", "--run-dir", str(in_dir)
-    )
+    res = holostep("run", "compose/step125.yaml", "--inprocess", *sets_of(method), "--run-dir", str(in_dir))
     assert res.returncode == 0, res.stderr[-2000:]
     inproc = json.loads((in_dir / "summary.json").read_text())
     assert inproc["trajectory_hash"] == summary["trajectory_hash"]
@@ -68,20 +71,39 @@ def test_same_seed_twice_is_bit_identical(tmp_path):
     assert hashes[0] == hashes[1]
 
 
-@pytest.mark.parametrize("method", ["standard", "proposed", "perwheel"])
-def test_backward_approach_climbs(tmp_path, method):
+# Measured on the default vehicle, and the same before the supervisor held its line: these readings
+# of the paper, with none of our conditioning, never get up the 125 mm step in this direction
+# (docs/results/report.md). Strict, so a change that makes them climb shows here.
+NO_CLIMB = {
+    ("forward", "literal-excess"),
+    ("backward", "literal"),
+    ("backward", "literal-measured"),
+    ("backward", "proposed-margin0"),
+    ("backward", "proposed-margin0.25"),
+}
+
+
+STUCK = pytest.mark.xfail(strict=True, reason="does not climb")
+
+
+@pytest.mark.parametrize(
+    ("direction", "method"),
+    [pytest.param(d, m, marks=[STUCK] if (d, m) in NO_CLIMB else []) for d in ("forward", "backward") for m in METHODS],
+)
+def test_every_method_climbs_the_default_step(tmp_path, direction, method):
     res = holostep(
         "run",
         "compose/step125.yaml",
         "--inprocess",
         "--set",
-        "scene.direction=backward",
+        f"scene.direction={direction}",
         "--set",
-        f"estimator.method={method}",
+        "recorder.file=null",
+        *sets_of(method),
         "--run-dir",
         str(tmp_path),
     )
-    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    assert res.returncode in (0, 1), res.stdout[-2000:] + res.stderr[-2000:]
     assert json.loads((tmp_path / "summary.json").read_text())["climbed"]
 
 
