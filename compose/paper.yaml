@@ -9,6 +9,7 @@ scene:
   step_height: 0.125
   step_distance: 0.6
   direction: forward
+dataflow: services.dataflow  # every key declared once (docs/runtime.md, The dataflow)
 services:
   recorder:   # listed first: started first, stopped last, so it sees everything
     module: services.recorder.service
