@@ -347,6 +347,38 @@ def test_an_emcy_is_an_event_in_the_recording_with_its_error_code(emcy_run):
     assert "critical fault from hwbridge" in "\n".join(t for _, t in lines)
 
 
+@pytest.mark.slow
+def test_a_cut_bus_quick_stops_every_drive_on_its_own_deadline(tmp_path, reap):
+    """All seven drives cut off at once, 1.5 s into the run: none hears the bridge's quick stop, so
+    each must stop on its RPDO deadline (100 ms), and the bridge sees the TPDOs stop."""
+    cut = ", ".join(f"{{node_id: {n}, at_s: 1.5, kind: cut}}" for n in range(1, 8))
+    lines = _run(tmp_path, reap, f"drives.inject=[{cut}]", "supervisor.duration_s=4", "hwbridge.channel=239.74.163.221")
+    out = "\n".join(t for _, t in lines)
+    cut_at = {int(t.split("node ")[1].split(":")[0]): at for at, t in lines if "emulator.cut node" in t}
+    stopped = {int(t.split("node ")[1].split(":")[0]): at for at, t in lines if "emulator.abort node" in t}
+    assert set(cut_at) == set(stopped) == set(range(1, 8)), out[-3000:]
+    assert all("RPDO1 deadline missed (100 ms)" in t for _, t in lines if "emulator.abort" in t), out[-3000:]
+    latency = {n: stopped[n] - cut_at[n] for n in cut_at}
+    assert max(latency.values()) <= 3 * HEARTBEAT_MS / 1000, latency  # the launcher's line times: an upper bound
+    assert "no TPDO for 10 SYNCs" in out and "critical fault from hwbridge" in out, out[-3000:]
+    print(f"\nbus cut -> drives quick-stop by themselves: {1000 * min(latency.values()):.0f}-"
+          f"{1000 * max(latency.values()):.0f} ms (line arrival times)")  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_drive_that_resets_is_a_fault_within_a_heartbeat_and_the_others_quick_stop(tmp_path, reap):
+    reset = "drives.inject=[{node_id: 5, at_s: 1.5, kind: reset}]"
+    lines = _run(tmp_path, reap, reset, "supervisor.duration_s=4", "hwbridge.channel=239.74.163.222")
+    reset_at = next(at for at, t in lines if "emulator.reset node 5" in t)
+    seen_at, seen = next((at, t) for at, t in lines if "plant.fault" in t and "drive node 5" in t)
+    assert "left NMT OPERATIONAL" in seen and "quick stop on all drives" in seen, seen
+    assert seen_at - reset_at <= 2 * HEARTBEAT_MS / 1000, f"{1000 * (seen_at - reset_at):.0f} ms"
+    events = [t for _, t in read(tmp_path / "recording.rrd").events]
+    for node in (1, 2, 3, 4, 6, 7):
+        assert f"drives: emulator.state node {node}: OPERATION ENABLED -> QUICK STOP ACTIVE" in events, node
+    print(f"\ndrive reset -> bridge fault: {1000 * (seen_at - reset_at):.0f} ms (line arrival times)")
+
+
 @pytest.mark.parametrize("name", ["compose/hardware.yaml", EMULATED])
 def test_the_hardware_sets_differ_from_the_default_run_only_in_the_plant(name):
     """Swapping the sim for the bridge is a change of the plant service; the control stack is untouched."""

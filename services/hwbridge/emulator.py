@@ -12,8 +12,10 @@ step per SYNC. Nothing in the bridge knows it talks to this rather than a real d
 
 One process hosts every drive of the bus (one socket instead of seven, on a machine
 with two cores); `inject` schedules a fault for the tests: `silent` (heartbeat, PDOs
-and SDO stop, as a drive whose power or cable is cut) or `emcy` (an EMCY frame with
-the code, then FAULT, as an over-current trip).
+and SDO stop, as a drive whose power is cut), `cut` (the drive hears and sends nothing but
+runs on, its own watchdogs included, as behind a cut bus cable), `reset` (an NMT reset:
+boot-up, then pre-operational and disabled, as after a brown-out) or `emcy` (an EMCY frame
+with the code, then FAULT, as an over-current trip).
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ class Injection(BaseModel):
         description="enabled: OPERATION ENABLED, mid-run; operational: NMT OPERATIONAL, while the bridge "
         "supervises the start-up with the drives still disabled",
     )
-    kind: Literal["silent", "emcy"]
+    kind: Literal["silent", "cut", "reset", "emcy"]
     code: int = Field(0x2310, ge=1, le=0xFFFF, description="EMCY error code (emcy); default: continuous over-current")
 
 
@@ -161,6 +163,7 @@ class EmulatedDrive:
     enabled_at: float | None = None  # first OPERATION ENABLED since NMT OPERATIONAL
     last_sync: float | None = None
     silent: bool = False
+    cut: bool = False  # behind a cut cable: deaf and mute on the bus, its own clock still running
     injections: list[Injection] = field(default_factory=list)
     master_heard: float | None = None  # the consumed heartbeat's last arrival; monitoring starts with the first
     rpdo_heard: float | None = None  # RPDO1's last arrival; its deadline is monitored from the first
@@ -203,7 +206,8 @@ class EmulatedDrive:
             self.node.network.subscribe(0x700 + master, self.on_master_heartbeat)
 
     def on_master_heartbeat(self, _can_id: int, _data: bytes, _ts: float) -> None:
-        self.master_heard = time.monotonic()
+        if not self.cut:
+            self.master_heard = time.monotonic()
 
     def write(self, index: int, subindex: int, value: int) -> None:
         if index == cia402.CONTROLWORD:
@@ -236,7 +240,7 @@ class EmulatedDrive:
         return _od_var(self.node, index, subindex).decode_raw(self.node.get_data(index, subindex))
 
     def on_rpdo(self, pdo: Pdo, data: bytes) -> None:
-        if self.silent:
+        if self.silent or self.cut:
             return
         if pdo.cob_id == self._stored(0x1400, 1) & 0x7FF:
             self.rpdo_heard = time.monotonic()
@@ -272,7 +276,7 @@ class EmulatedDrive:
             for pdo in self.rpdos:
                 self.node.network.subscribe(pdo.cob_id, lambda _id, data, _ts, pdo=pdo: self.on_rpdo(pdo, data))
         self._inject(now)
-        if self.silent:
+        if self.silent or self.cut:
             return
         dt = min(now - self.last_sync, MAX_STEP_S)
         self.last_sync = now
@@ -293,15 +297,15 @@ class EmulatedDrive:
 
     # ---- watching the master (CiA 301 heartbeat consumer, CiA 402 0x6007) ----------------------------
     def watchdog(self, now: float) -> None:
-        """On the drive's own clock: a lost master heartbeat takes the abort connection action; after
-        it, the drive runs its motor on its own until the action is done."""
+        """On the drive's own clock: a lost master heartbeat or a missed RPDO deadline takes the abort
+        connection action; after it, the drive runs its motor on its own until the action is done."""
         if self.aborted:
             if now - (self.last_sync or now) > MAX_STEP_S:
                 self._free_run(now)
             return
-        if self.state is not State.OPERATION_ENABLED or self.silent or not self.s.watch:
+        if self.state is not State.OPERATION_ENABLED or self.silent:
             return
-        consumer = self._stored(0x1016, 1)
+        consumer = self._stored(0x1016, 1) if self.s.watch else 0
         limit_ms = consumer & 0xFFFF
         if limit_ms and self.master_heard is not None and now - self.master_heard > limit_ms / 1000:
             self._abort(now, f"heartbeat of node {consumer >> 16 & 0x7F} lost ({limit_ms} ms)", EMCY_HEARTBEAT)
@@ -374,6 +378,16 @@ class EmulatedDrive:
                 self.node.nmt.stop_heartbeat()
                 self.node.network.unsubscribe(self.node.sdo.rx_cobid, self.node.sdo.on_request)
                 self.emit("emulator.silent", f"node {self.node.id}: silent (injected)", level="warning")
+            elif j.kind == "cut":
+                self.cut = True
+                self.node.nmt.stop_heartbeat()
+                self.emit("emulator.cut", f"node {self.node.id}: cut off the bus (injected)", level="warning")
+            elif j.kind == "reset":
+                self.target, self.applied, self.controlword = 0, 0, 0
+                self._enter(State.SWITCH_ON_DISABLED)
+                self.node.nmt.send_command(0x81)  # reset node: INITIALISING, boot-up frame
+                self.node.nmt.send_command(0x80)  # then PRE-OPERATIONAL, heartbeat on again
+                self.emit("emulator.reset", f"node {self.node.id}: NMT reset (injected)", level="warning")
             else:
                 self.error_code = j.code
                 self.node.emcy.send(j.code, register=0x03)  # generic + current
