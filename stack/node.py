@@ -210,3 +210,5 @@ class Stats:
     received: dict[str, int] = field(default_factory=dict)  # accepted inputs per key: who really got what
     faults: int = 0
     resent: int = 0  # lockstep: times the last tick's outputs were put again (stack.runner._resend)
+    missed: int = 0  # realtime, clocked (the plant): periods whose step started past its deadline
+    skipped: int = 0  # realtime, triggered: triggers that came while a step ran, never stepped on

@@ -298,7 +298,14 @@ class NodeRunner:
         finally:
             stats = self.stats
             self.emit(
-                "node.stopped", "", steps=stats.steps, rejected=stats.rejected, faults=stats.faults, resent=stats.resent
+                "node.stopped",
+                "",
+                steps=stats.steps,
+                rejected=stats.rejected,
+                faults=stats.faults,
+                resent=stats.resent,
+                missed=stats.missed,
+                skipped=stats.skipped,
             )
             self._events.put(None)
             self._event_thread.join(timeout=2.0)
@@ -395,6 +402,7 @@ class RealtimeRunner(NodeRunner):
                 if has_trigger:
                     while self.triggered == seen and not self.stop.is_set():
                         self.cond.wait(SIGNAL_CHECK_S)
+                    self.stats.skipped += max(0, self.triggered - seen - 1)  # newest inputs only, no backlog
                     seen = self.triggered
                     k = self.gate.trigger_tick if self.gate.trigger_tick is not None else k
                 else:
@@ -403,6 +411,7 @@ class RealtimeRunner(NodeRunner):
                     if delay > 0:
                         self.cond.wait_for(self.stop.is_set, delay)
                     else:
+                        self.stats.missed += 1
                         next_at = time.monotonic()  # overran: do not try to catch up in a burst
                 if self.stop.is_set():
                     return

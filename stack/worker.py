@@ -32,6 +32,8 @@ def write_stats(run_dir: Path, runner: NodeRunner) -> None:
         "rejected": stats.rejected,
         "faults": stats.faults,
         "resent": stats.resent,
+        "missed": stats.missed,
+        "skipped": stats.skipped,
     }
     if runner.loop is not None:
         data["loop_latency"] = runner.loop.summary()

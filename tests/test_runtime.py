@@ -136,3 +136,19 @@ def test_the_in_process_runtime_imports_nothing_of_zenoh():
     dependency of the twin on the thing it is the twin of."""
     code = "import sys, stack.inprocess; sys.exit('zenoh' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], cwd=ROOT).returncode == 0
+
+
+def test_a_realtime_run_counts_late_periods_and_skipped_triggers_per_node(tmp_path):
+    """Degrading is visible: each node's stats and the summary say how often it ran late; the counts
+    depend on the host, so the test checks that they are there and agree, not what they are."""
+    sets = ["--set", "mode=realtime", "--set", "supervisor.duration_s=1.0"]
+    res = holostep("up", "compose/flat.yaml", *sets, "--run-dir", str(tmp_path))
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
+    rt = json.loads((tmp_path / "summary.json").read_text())["realtime"]
+    stepping = {"sim", "estimator", "supervisor", *(f"drive.{i}" for i in range(7))}
+    assert stepping <= set(rt["per_node"]), rt
+    for node in stepping:
+        stats = json.loads((tmp_path / "stats" / f"{node}.json").read_text())
+        assert rt["per_node"][node] == {"missed": stats["missed"], "skipped": stats["skipped"]}, node
+    assert rt["missed"] == sum(v["missed"] for v in rt["per_node"].values())
+    assert "realtime:" in (tmp_path / "summary.txt").read_text()

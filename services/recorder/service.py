@@ -61,6 +61,8 @@ class Recorder(Node):
         self.n = len(vehicle.wheels)
         self.dt = 1.0 / ctx.compose.rates.control_hz
         self.finishers = finishers(ctx.compose)
+        self.realtime = ctx.compose.mode == "realtime"
+        self.timing: dict[str, dict[str, int]] = {}  # realtime: each node's missed periods and skipped triggers
         self.refused_events = 0
         self.summary = RunSummary(self.n, wheel_info=wheel_infos(vehicle), peak_grip_slip=vehicle.friction.peak_slip)
         file = ctx.settings.file
@@ -158,6 +160,8 @@ class Recorder(Node):
                 self.writer.text(None, None, "events", f"refused {why}", "warning")
             return
         self.summary.event(m.kind, m.level, m.source, m.text, m.tick, m.data)
+        if m.kind == "node.stopped" and "missed" in m.data:
+            self.timing[m.source] = {"missed": int(m.data["missed"]), "skipped": int(m.data.get("skipped", 0))}
         t = m.tick * self.dt if m.tick is not None else None
         self.writer.text(m.tick, t, "events", f"{m.source}: {m.kind} {m.text}".rstrip(), m.level, m.wall_time)
         if m.kind == "run.finished" and m.tick is not None:
@@ -196,6 +200,10 @@ class Recorder(Node):
         result["messages"] = dict(sorted(self.counts.items()))
         result["gaps"] = sum(self.gaps.values())
         result["gaps_per_key"] = dict(sorted(self.gaps.items()))
+        if self.realtime:  # lockstep never misses a deadline: it has none
+            result["realtime"] = {"per_node": dict(sorted(self.timing.items()))} | {
+                k: sum(v[k] for v in self.timing.values()) for k in ("missed", "skipped")
+            }
         self.writer.static_text("summary", dumps(result), "application/json")
         self.writer.close()
         run_dir = self.ctx.run_dir

@@ -182,6 +182,13 @@ def render(result: dict[str, Any]) -> str:
             f"off the start line: at most {100 * track['max_offset_m']:.1f} cm, "
             f"{math.degrees(track['max_heading_error_rad']):.1f} deg of heading"
         )
+    if (rt := result.get("realtime")) is not None:
+        late = {n: v["missed"] + v["skipped"] for n, v in rt["per_node"].items()}
+        worst = ", ".join(f"{n} {k}" for n, k in late.items() if k)
+        lines.append(
+            f"realtime: {rt['missed']} periods started late (the plant's clock), {rt['skipped']} triggers skipped "
+            f"for newer ones" + (f" ({worst})" if worst else "")
+        )
     if c["min"] is not None:
         below = 100 * c["fraction_below_1"]
         lines.append(f"c: min {c['min']:.3f}  mean {c['mean']:.3f}  below 1 for {below:.1f}% of ticks")
