@@ -190,85 +190,78 @@ def test_rogue_commands_never_reach_the_plant_with_secure(tmp_path, reap):
 
 
 class Insider(Rogue):
-    """Drive 6's own login, putting only on its own key (the ACL lets that through), but claiming
-    wheel 3 inside: a compromised drive commanding another wheel."""
+    """A compromised node: it logs in with its own credentials and puts only where its ACL allows."""
+
+    user = ""
 
     def run(self) -> None:
         endpoint = json.loads(self.run_dir_file("router.json").read_text())["endpoints"][0]
         self.run_dir_file(f"{security.SECURE_DIR}/{security.USERS}")
-        session = self._open(endpoint, "drive.6", "drive.6", security.password(self.dir, "drive.6"))
+        session = self._open(endpoint, self.user, self.user, security.password(self.dir, self.user))
         if session is None:
             return
-        pub = session.declare_publisher(keys.absolute("flat", "wheel/6/command"))
+        pub = session.declare_publisher(keys.absolute("flat", self.key))
         tick = 0
-        while not self.stop.is_set():
-            forged = WheelCommand(tick=tick % 400, wheel=3, torque=-TORQUE_LIMIT, v_ref=0.0, v=0.0, tau=TORQUE_LIMIT)
-            payload, encoding = encode(forged)
+        while not self.stop.wait(self.every_s):
+            payload, encoding = encode(self.forged(tick))
             pub.put(payload, encoding=encoding)
             self.sent += 1
             tick += 1
-            time.sleep(1.0 / ROUNDS_PER_S)
         session.close()
 
 
-@pytest.mark.slow  # two runs, about 20 s here
-def test_a_drive_claiming_another_wheel_on_its_own_key_is_refused_and_changes_nothing(tmp_path, reap):
+class WrongWheel(Insider):
+    """Drive 6 on its own key, claiming wheel 3 inside: a drive commanding another wheel."""
+
+    user, key, every_s = "drive.6", "wheel/6/command", 1.0 / ROUNDS_PER_S
+
+    def forged(self, tick: int) -> WheelCommand:
+        return WheelCommand(tick=tick % 400, wheel=3, torque=-TORQUE_LIMIT, v_ref=0.0, v=0.0, tau=TORQUE_LIMIT)
+
+
+class FinishForger(Insider):
+    """Drive 0 on its own event key, saying the climb succeeded."""
+
+    user, key, every_s = "drive.0", "event/drive.0", 0.02
+
+    def forged(self, tick: int) -> object:
+        return make_event("drive.0", "run.finished", "climbed the step", tick=1, ok=True, climbed=True)
+
+
+def attacked(tmp_path: Path, reap: list, insider: type[Insider]) -> tuple[dict, Path, Insider, int, str]:
+    """The clean in-process run's summary, then a --secure run with the insider putting throughout."""
     clean = holostep("run", FLAT, *SHORT, "--inprocess", "--run-dir", str(tmp_path / "clean"))
     assert clean.returncode == 0, clean.stderr[-2000:]
-    reference = json.loads((tmp_path / "clean" / "summary.json").read_text())["trajectory_hash"]
-    run = tmp_path / "insider"
-    insider = Insider(run, secure=True)
-    insider.start()
+    reference = json.loads((tmp_path / "clean" / "summary.json").read_text())
+    run = tmp_path / "attacked"
+    attacker = insider(run, secure=True)
+    attacker.start()
     proc = start_holostep("up", FLAT, *SHORT, "--secure", "--run-dir", str(run))
     reap.append(proc)
     try:
         out, _ = proc.communicate(timeout=120)
     finally:
-        insider.stop.set()
-        insider.join(timeout=10)
-    assert proc.returncode == 0, out[-3000:]
+        attacker.stop.set()
+        attacker.join(timeout=10)
+    return reference, run, attacker, proc.returncode, out
+
+
+@pytest.mark.slow  # two runs, about 20 s here
+def test_a_drive_claiming_another_wheel_on_its_own_key_is_refused_and_changes_nothing(tmp_path, reap):
+    reference, run, insider, rc, out = attacked(tmp_path, reap, WrongWheel)
+    assert rc == 0, out[-3000:]
     assert insider.opened == ["drive.6"] and insider.sent > 1_000, (insider.opened, insider.sent)
-    assert json.loads((run / "summary.json").read_text())["trajectory_hash"] == reference
+    assert json.loads((run / "summary.json").read_text())["trajectory_hash"] == reference["trajectory_hash"]
     for consumer in ("sim", "estimator"):  # both take wheel/6/command: both refuse the forgery, counted
         stats = json.loads((run / "stats" / f"{consumer}.json").read_text())
         assert stats["rejected"].get("holostep/flat/wheel/6/command", 0) > 100, (consumer, stats["rejected"])
     assert "input.forged" in out and "wheel=3 on wheel/6/command" in out, out[-3000:]
 
 
-class FinishForger(Rogue):
-    """Drive 0's own login, putting on its own event key a run.finished that says the climb succeeded."""
-
-    def run(self) -> None:
-        endpoint = json.loads(self.run_dir_file("router.json").read_text())["endpoints"][0]
-        self.run_dir_file(f"{security.SECURE_DIR}/{security.USERS}")
-        session = self._open(endpoint, "drive.0", "drive.0", security.password(self.dir, "drive.0"))
-        if session is None:
-            return
-        pub = session.declare_publisher(keys.absolute("flat", "event/drive.0"))
-        while not self.stop.wait(0.02):
-            finish = make_event("drive.0", "run.finished", "climbed the step", tick=1, ok=True, climbed=True)
-            payload, encoding = encode(finish)
-            pub.put(payload, encoding=encoding)
-            self.sent += 1
-        session.close()
-
-
 @pytest.mark.slow  # two runs, about 20 s here
 def test_a_run_finished_from_a_node_that_does_not_own_the_mission_is_refused(tmp_path, reap):
-    clean = holostep("run", FLAT, *SHORT, "--inprocess", "--run-dir", str(tmp_path / "clean"))
-    assert clean.returncode == 0, clean.stderr[-2000:]
-    reference = json.loads((tmp_path / "clean" / "summary.json").read_text())
-    run = tmp_path / "forged"
-    forger = FinishForger(run, secure=True)
-    forger.start()
-    proc = start_holostep("up", FLAT, *SHORT, "--secure", "--run-dir", str(run))
-    reap.append(proc)
-    try:
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        forger.stop.set()
-        forger.join(timeout=10)
-    assert proc.returncode == 0 and forger.sent > 10, (forger.sent, out[-3000:])
+    reference, run, forger, rc, out = attacked(tmp_path, reap, FinishForger)
+    assert rc == 0 and forger.sent > 10, (forger.sent, out[-3000:])
     assert "refused run.finished from drive.0: only supervisor ends the run" in out, out[-3000:]
     assert "run finished (ok): drive done" in out, out[-3000:]  # the supervisor's own, at the mission's end
     got = json.loads((run / "summary.json").read_text())
