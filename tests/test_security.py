@@ -143,8 +143,8 @@ class Rogue(threading.Thread):
         return path
 
 
-def run_with_rogue(run: Path, reap: list, secure: bool) -> tuple[int, dict, Rogue, str]:
-    rogue = Rogue(run, secure)
+def run_with_rogue(run: Path, reap: list, secure: bool, kind: type[Rogue] = Rogue) -> tuple[int, dict, Rogue, str]:
+    rogue = kind(run, secure)
     rogue.start()
     proc = start_holostep("up", FLAT, *SHORT, *(["--secure"] if secure else []), "--run-dir", str(run))
     reap.append(proc)
@@ -228,22 +228,14 @@ class FinishForger(Insider):
         return make_event("drive.0", "run.finished", "climbed the step", tick=1, ok=True, climbed=True)
 
 
-def attacked(tmp_path: Path, reap: list, insider: type[Insider]) -> tuple[dict, Path, Insider, int, str]:
+def attacked(tmp_path: Path, reap: list, insider: type[Insider]) -> tuple[dict, Path, Rogue, int, str]:
     """The clean in-process run's summary, then a --secure run with the insider putting throughout."""
     clean = holostep("run", FLAT, *SHORT, "--inprocess", "--run-dir", str(tmp_path / "clean"))
     assert clean.returncode == 0, clean.stderr[-2000:]
     reference = json.loads((tmp_path / "clean" / "summary.json").read_text())
     run = tmp_path / "attacked"
-    attacker = insider(run, secure=True)
-    attacker.start()
-    proc = start_holostep("up", FLAT, *SHORT, "--secure", "--run-dir", str(run))
-    reap.append(proc)
-    try:
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        attacker.stop.set()
-        attacker.join(timeout=10)
-    return reference, run, attacker, proc.returncode, out
+    rc, _, attacker, out = run_with_rogue(run, reap, True, insider)
+    return reference, run, attacker, rc, out
 
 
 @pytest.mark.slow  # two runs, about 20 s here
