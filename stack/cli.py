@@ -172,6 +172,18 @@ def cmd_experiment_calibrate(args: argparse.Namespace) -> int:
     return 0 if result["calibrated"] else 1
 
 
+def cmd_experiment_report(args: argparse.Namespace) -> int:
+    out = Path(args.dir)
+    missing = [f"{out / name}: no such file" for name in ("results.json", "figures.json") if not (out / name).is_file()]
+    if missing:
+        print("\n".join(f"holostep: {m}" for m in missing), file=sys.stderr)
+        return EXIT_USAGE
+    from services.experiment.report import redraw
+
+    print(redraw(out))
+    return 0
+
+
 def cmd_experiment_paper(args: argparse.Namespace) -> int:
     import json
 
@@ -369,6 +381,9 @@ def parser() -> argparse.ArgumentParser:
     cal.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="local cluster workers (default: cores)")
     cal.add_argument("--cluster", metavar="ADDRESS", help="a Dask scheduler instead of the local cluster")
     cal.set_defaults(func=cmd_experiment_calibrate)
+    rep = esub.add_parser("report", help="redraw a finished experiment's report and figures, running no trial")
+    rep.add_argument("dir", help="the experiment's --out directory (results.json, figures.json)")
+    rep.set_defaults(func=cmd_experiment_report)
     drawbar = esub.add_parser("drawbar", help="the contact model checked in pybullet: traction against imposed slip")
     drawbar.add_argument("--vehicle", default="compose/vehicles/default.yaml", help="vehicle file (wheel, friction)")
     drawbar.add_argument("--json", action="store_true", help="one JSON object: curve, face_curve and the checks")

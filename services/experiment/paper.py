@@ -164,6 +164,7 @@ def experiment(
     }
     (out / "results.json").write_text(json.dumps(result, indent=2) + "\n")
     figures = {m: next((r for r in at_125[m] if "figure" in r), None) for m in methods}
+    (out / "figures.json").write_text(json.dumps(figures) + "\n")  # what `experiment report` redraws from
     from services.experiment.report import write_report
 
     write_report(out, result, figures)

@@ -3,6 +3,7 @@ P(climb | h), Fig. 3 and Fig. 4 like figures."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -145,14 +146,18 @@ def write_report(out: Path, result: dict[str, Any], figures: dict[str, dict[str,
 
 
 def _curves(plt: Any, out: Path, result: dict[str, Any]) -> Path:
-    fig, ax = plt.subplots(figsize=(9, 5))
-    for m, r in result["methods"].items():
+    """One colour and dash per method (tab20 has enough for every method), the standard in black."""
+    fig, ax = plt.subplots(figsize=(10, 5.5))
+    colours = plt.get_cmap("tab20")
+    for k, (m, r) in enumerate(result["methods"].items()):
         c = r["curve"]
         h = [1000 * x for x in c["h"]]
-        (line,) = ax.plot(h, c["p"], label=f"{m} (h50 {_mm(r['h50_m'])} mm)")
+        hue = colours((2 * k) % 20 + (2 * k) // 20)  # the dark of each pair first, then the light ones
+        style = {"color": "k", "lw": 2.2} if m == "standard" else {"color": hue, "ls": ("-", "--", ":")[k % 3]}
+        (line,) = ax.plot(h, c["p"], label=f"{m} (h50 {_mm(r['h50_m'])} mm)", **style)
         ax.fill_between(h, c["lo"], c["hi"], color=line.get_color(), alpha=0.12)
         pts = r["per_height"]
-        ax.plot([int(k) for k in pts], [v["climbed"] / v["trials"] for v in pts.values()], "o", ms=3,
+        ax.plot([int(mm) for mm in pts], [v["climbed"] / v["trials"] for v in pts.values()], "o", ms=3,
                 color=line.get_color())  # fmt: skip
     ax.axhline(0.5, color="k", lw=0.5)
     ax.set_xlabel("step height (mm)")
@@ -161,6 +166,15 @@ def _curves(plt: Any, out: Path, result: dict[str, Any]) -> Path:
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     return save(fig, out / "climb_probability.png")
+
+
+def redraw(out: Path) -> Path:
+    """The report and its figures again from a finished experiment's results.json and figures.json,
+    without running a trial: a change to how the report reads needs no new data."""
+    result = json.loads((out / "results.json").read_text())
+    figures = json.loads((out / "figures.json").read_text())
+    write_report(out, result, figures)
+    return out / "report.md"
 
 
 def _pick(result: dict[str, Any], figures: dict[str, dict[str, Any] | None]) -> list[tuple[str, dict[str, Any]]]:

@@ -28,11 +28,17 @@ STALL_S = 3.0  # s without progress ends a trial as failed (supervisor.stall_s)
 FIGURE_EVERY = 4  # ticks between the points kept for figures
 
 
+REPORTING = ("calibrate.py", "cluster.py", "drawbar.py", "paper.py", "report.py", "ringing.py", "stats.py")
+
+
 def _code_hash() -> bytes:
-    """SHA-256 over every Python source of the packages a trial runs, in path order."""
+    """SHA-256 over every Python source of the packages a trial runs, in path order; the experiment's
+    planning and reporting modules run around the trials, not in them, and are left out."""
     root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256()
     for path in sorted(p for pkg in ("services", "stack", "schemas") for p in (root / pkg).rglob("*.py")):
+        if path.parent.name == "experiment" and path.name in REPORTING:
+            continue
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
     return h.digest()
 
