@@ -91,3 +91,8 @@ def test_quick_experiment_runs_resumes_and_prints_one_json_object(tmp_path):
     assert json.loads(again.stdout)["trials_run"] == 0, "a rerun takes every trial from the cache"
     bad = holostep("experiment", "paper", "--methods", "nope,standard", "--seeds", "1")
     assert bad.returncode == 2 and "nope" in bad.stderr and "--seeds" in bad.stderr
+    (tmp_path / "report.md").unlink()
+    redrawn = holostep("experiment", "report", str(tmp_path))  # from results.json and figures.json alone
+    assert redrawn.returncode == 0 and (tmp_path / "report.md").read_text().count("| standard |") == 1
+    empty = holostep("experiment", "report", str(tmp_path / "nothing"))
+    assert empty.returncode == 2 and empty.stderr.count("no such file") == 2
