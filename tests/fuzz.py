@@ -29,6 +29,9 @@ from schemas.messages import (
     WheelReferences,
     WheelStates,
 )
+from services.dataflow import FLOW
+from stack.keys import matches
+from stack.node import Input, forged
 
 N = 7
 WRONG_TYPES = (WheelStates, WheelReferences, SupervisorStatus, BodyCommand, WheelCommand)
@@ -189,12 +192,17 @@ def _one(j: int, huge: bool, rng: random.Random, keys: dict[str, type[Message]])
 
 
 def accepted_as(payload: Payload, cls: type[Message]) -> bool:
-    """What a node expecting `cls` on this key must do with it: the nodes' own codec decides."""
+    """What a node expecting `cls` on this key must do with it: the nodes' own codec decides, and then
+    the declared origin rule (a command for another wheel than its key names is refused as forged)."""
     try:
-        decode(payload.data, payload.encoding, cls)
+        msg = decode(payload.data, payload.encoding, cls)
     except SchemaError:
         return False
-    return True
+    topic = next((t for t in FLOW.topics if t.origin and matches(t.pattern, payload.key)), None)
+    if topic is None:
+        return True
+    probe = Input("probe", cls, topic.pattern, template=topic.key, origin=topic.origin)
+    return forged(probe, payload.key, msg) is None
 
 
 def accepted_by_recorder(payload: Payload) -> bool:

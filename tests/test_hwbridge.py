@@ -283,15 +283,20 @@ def _tracking(run_dir: Path) -> list[tuple[float, float]]:
 
 @pytest.mark.slow
 def test_wheels_in_the_air_track_without_hitting_the_torque_limit_in_bring_up_mode(tmp_path, reap):
-    """The emulated wheels turn freely (the free wheel's inertia): the loaded gains ring at the
-    torque limit; drive.wheels_in_the_air scales them for the free wheel and the loop tracks."""
+    """The emulated wheels turn freely (the free wheel's inertia): the loaded gains ring, asking for
+    torque near the limit; drive.wheels_in_the_air scales them for the free wheel and the loop tracks.
+    How hard the loaded gains ring varies from run to run (2.6-3.5 N m peaks measured), so the
+    contrast is checked against the bring-up run's own peak, not against the limit."""
     limit = 3.5  # the default vehicle's motor
     free = ("supervisor.duration_s=4", "drives.inertia=0.0033")
     _run(tmp_path / "air", reap, *free, "drive.wheels_in_the_air=true", "hwbridge.channel=239.74.163.218")
-    for i, (error, peak) in enumerate(_tracking(tmp_path / "air")):
+    air = _tracking(tmp_path / "air")
+    for i, (error, peak) in enumerate(air):
         assert error < 0.10 and peak < limit, f"wheel {i}: error {100 * error:.1f} %, peak torque {peak:.2f} N m"
     _run(tmp_path / "loaded-gains", reap, *free, "hwbridge.channel=239.74.163.219")
-    assert any(peak >= limit for _, peak in _tracking(tmp_path / "loaded-gains")), "the control did not ring"
+    loaded = _tracking(tmp_path / "loaded-gains")
+    peak_air, peak_loaded = max(p for _, p in air), max(p for _, p in loaded)
+    assert peak_loaded > 4 * peak_air, f"the control did not ring: peaks {peak_loaded:.2f} vs {peak_air:.2f} N m"
 
 
 def _faulted_run(run_dir, inject: str, channel: str):
