@@ -133,7 +133,7 @@ class NodeRunner:
             except SchemaError as exc:
                 self._reject(key, str(exc))
                 return
-            if (claim := forged(inp, keys.relative(self.robot, key), msg)) is not None:
+            if inp.origin is not None and (claim := forged(inp, keys.relative(self.robot, key), msg)) is not None:
                 self._reject(key, f"forged origin: {claim}", kind="input.forged")
                 return
             with self.cond:
