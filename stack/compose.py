@@ -189,7 +189,7 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
         except ComposeError as exc:
             problems.append(str(exc))
             continue
-        roles[name] = (getattr(module, "ROLE", None), svc.replicas)
+        roles[name] = (role_of(module), svc.replicas)
         try:
             module.Settings.model_validate(svc.settings)
         except pydantic.ValidationError as exc:
@@ -226,22 +226,24 @@ def finishers(compose: Compose) -> set[str] | None:
     role = dataflow.load_flow(compose.dataflow).finisher
     if role is None:
         return None
-    return {
-        node_id
-        for service, _, node_id in compose.node_ids()
-        if getattr(importlib.import_module(compose.services[service].module), "ROLE", None) == role
-    }
+    return {node_id for service, _, node_id in compose.node_ids() if _role(compose, service) == role}
 
 
 def process_graph(compose: Compose) -> dataflow.Graph:
     """The loaded set's nodes and edges from its declared dataflow (load has checked both exist)."""
     if compose.dataflow is None:
         raise ComposeError(f"{compose.source}: no dataflow declared (add `dataflow: services.dataflow`)")
-    roles = {
-        name: (getattr(importlib.import_module(svc.module), "ROLE", None), svc.replicas)
-        for name, svc in compose.services.items()
-    }
+    roles = {name: (_role(compose, name), svc.replicas) for name, svc in compose.services.items()}
     return dataflow.graph(dataflow.load_flow(compose.dataflow), roles)
+
+
+def role_of(module: ModuleType) -> str | None:
+    """The dataflow role a service module plays (its ROLE); None for a module outside the flow."""
+    return getattr(module, "ROLE", None)
+
+
+def _role(compose: Compose, service: str) -> str | None:
+    return role_of(importlib.import_module(compose.services[service].module))
 
 
 def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Node:
