@@ -229,6 +229,14 @@ def finishers(compose: Compose) -> set[str] | None:
     return {node_id for service, _, node_id in compose.node_ids() if _role(compose, service) == role}
 
 
+def owned_keys(compose: Compose) -> dict[str, dict[str, dataflow.Topic] | None] | None:
+    """Each node's own output keys from the declared dataflow (what its telemetry may carry); None without one."""
+    if compose.dataflow is None:
+        return None
+    roles = {name: (_role(compose, name), svc.replicas) for name, svc in compose.services.items()}
+    return dataflow.owned_keys(dataflow.load_flow(compose.dataflow), roles)
+
+
 def process_graph(compose: Compose) -> dataflow.Graph:
     """The loaded set's nodes and edges from its declared dataflow (load has checked both exist)."""
     if compose.dataflow is None:

@@ -117,6 +117,41 @@ def refused_event(node: str, source: str, kind: str, finishers: set[str] | None)
     return None
 
 
+def owned_keys(flow: Dataflow, services: dict[str, tuple[str | None, int]]) -> dict[str, dict[str, Topic] | None]:
+    """Each node's own keys (its `{i}` filled) and their topics: all its telemetry may carry.
+    None for a node outside the declared flow (a test's toy node), whose entries go unchecked."""
+    owned: dict[str, dict[str, Topic] | None] = {}
+    for name, (role, replicas) in services.items():
+        for i in range(replicas):
+            node_id = name if replicas == 1 else f"{name}.{i}"
+            mine = {t.key.replace("{i}", str(i)): t for t in flow.topics if t.producer == role}
+            owned[node_id] = None if role is None else mine
+    return owned
+
+
+def foreign_entry(mine: dict[str, Topic] | None, key: str, msg: Message) -> str | None:
+    """Why a telemetry entry is not its batch's node's to report, or None. A node's batch is its
+    outputs as it put them; an entry on another node's key, of another type, or claiming another
+    replica in its origin field would let one node forge the recording of another."""
+    if mine is None:
+        return None
+    topic = mine.get(key)
+    if topic is None:
+        return f"{key} is not one of its outputs"
+    if type(msg) is not topic.type:
+        return f"{key} carries {type(msg).__name__}, declared {topic.type.__name__}"
+    return origin_claim(topic.key, topic.origin, key, msg)
+
+
+def origin_claim(template: str, origin: str | None, key: str, msg: Message) -> str | None:
+    """Why the replica a message names in its `origin` field is not the one whose key (`template`
+    with that `{i}`) it came on, or None."""
+    if origin is None:
+        return None
+    claimed = getattr(msg, origin, None)
+    return None if template.replace("{i}", str(claimed)) == key else f"{origin}={claimed} on {key}"
+
+
 def load_flow(module: str) -> Dataflow:
     flow = getattr(importlib.import_module(module), "FLOW", None)
     if not isinstance(flow, Dataflow):

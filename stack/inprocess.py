@@ -14,7 +14,8 @@ from typing import Any
 from schemas.base import Message
 from schemas.messages import Event, RunInfo
 from stack import keys
-from stack.compose import Compose, build_node, finishers
+from stack.compose import Compose, build_node, finishers, owned_keys
+from stack.dataflow import Topic, foreign_entry
 from stack.gate import TickGate
 from stack.node import Node, Outputs, SeqStamper, forged, make_event, output_keys, routed
 
@@ -44,9 +45,15 @@ class Bus:
     """Zenoh's routing without Zenoh: a node's outputs reach the inputs whose patterns match and
     every telemetry watcher; other keys (events, run/start) reach the watchers that name them."""
 
-    def __init__(self, slots: list[_Slot], finishers: set[str] | None = None) -> None:
+    def __init__(
+        self,
+        slots: list[_Slot],
+        finishers: set[str] | None = None,
+        owned: dict[str, dict[str, Topic] | None] | None = None,
+    ) -> None:
         self.slots = slots
         self.finishers = finishers
+        self.owned = owned
         self.telemetry_watchers = [s.node for s in slots if s.node.watches_telemetry]
         self.stamp = SeqStamper()
         self.events: list[Event] = []
@@ -73,8 +80,10 @@ class Bus:
             node.on_message(rel, msg, seq)
 
     def publish(self, slot: _Slot, outputs: Outputs) -> None:
+        mine = self.owned.get(slot.node.ctx.node_id) if self.owned is not None else None
         for rel, msg in routed(slot.out_keys, outputs):
-            self.deliver(rel, msg, output=True)
+            # as the runner does with a telemetry batch: an entry not the node's own is not recorded
+            self.deliver(rel, msg, output=foreign_entry(mine, rel, msg) is None)
 
     def emitter(self, node_id: str) -> Callable[..., None]:
         def emit(kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:
@@ -97,7 +106,7 @@ def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None 
         patterns = [(inp.name, inp.key.format(i=index)) for inp in node.inputs]
         out_keys = output_keys(node)
         slots.append(_Slot(node, TickGate(node.inputs), patterns, out_keys))
-    bus = Bus(slots, finishers(compose))
+    bus = Bus(slots, finishers(compose), owned_keys(compose))
     for slot in slots:
         slot.node.emit = bus.emitter(slot.node.ctx.node_id)
     steppers = [s for s in slots if s.node.inputs or s.node.outputs]

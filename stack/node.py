@@ -17,7 +17,7 @@ from pydantic import BaseModel
 
 from schemas.base import Message
 from schemas.messages import Event
-from stack.dataflow import OPERATOR, Dataflow, Topic
+from stack.dataflow import OPERATOR, Dataflow, Topic, origin_claim
 
 Outputs = dict[str, Message]
 EmitEvent = Callable[..., None]
@@ -170,14 +170,7 @@ def forged(inp: Input, key: str, msg: Message) -> str | None:
 
     Drive 6 may put on wheel/6/command only; what it says inside (wheel=3) must agree, or a
     compromised drive could command another wheel while the ACL lets its put through."""
-    if inp.origin is None or inp.template is None:
-        return None
-    parts, chunks = inp.template.split("/"), key.split("/")
-    index = next((c for p, c in zip(parts, chunks, strict=False) if p == "{i}"), None)
-    claimed = getattr(msg, inp.origin, None)
-    if index is None or len(parts) != len(chunks) or str(claimed) != index:
-        return f"{inp.origin}={claimed} on {key}"
-    return None
+    return None if inp.template is None else origin_claim(inp.template, inp.origin, key, msg)
 
 
 def output_keys(node: Node) -> dict[str, str]:

@@ -23,6 +23,8 @@ from schemas.base import Message
 from schemas.codec import SchemaError, decode, decode_batch, encode, encode_batch, type_of_encoding
 from schemas.messages import Event, RunInfo
 from stack import keys
+from stack.compose import owned_keys
+from stack.dataflow import foreign_entry
 from stack.gate import TickGate
 from stack.latency import LoopLatency
 from stack.node import (
@@ -95,6 +97,8 @@ class NodeRunner:
         self._entities: list[Any] = []
         self._watch_lock = threading.Lock()
         self._out_keys = output_keys(node)
+        # a telemetry batch may carry only its own node's outputs (None: no declared dataflow)
+        self._owned = owned_keys(node.ctx.compose) if node.watches_telemetry else None
         fan_in = [inp for inp in node.inputs if inp.count > 1]
         clocked = mode == "realtime" and not any(inp.trigger for inp in node.inputs)
         # the plant in realtime: how long until every reply to its tick is back
@@ -172,9 +176,17 @@ class NodeRunner:
             return
         for why in refused:
             self._reject(key, why)
+        source = key.rsplit("/", 1)[-1]
+        mine = self._owned.get(source) if self._owned is not None else None
+        forged_entries = []
         with self._watch_lock:
             for rel, seq, wall, msg in entries:
+                if (why := foreign_entry(mine, rel, msg)) is not None:
+                    forged_entries.append(why)
+                    continue
                 self.node.on_message(rel, msg, seq, wall)
+        for why in forged_entries:
+            self._reject(key, f"forged entry from {source}: {why}", kind="input.forged")
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         node_id = str(sample.key_expr).rsplit("/", 1)[-1]

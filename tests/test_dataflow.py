@@ -105,3 +105,22 @@ def test_a_claim_of_another_replica_than_the_key_says_is_forged():
     assert forged(inp, "wheel/6/command/extra", honest) is not None  # not the declared key at all
     plain = Input.of(df.FLOW, df.WHEEL_STATES, df.DRIVE, "state")  # no origin declared: nothing to check
     assert forged(plain, "wheels/state", honest) is None
+
+
+def test_a_telemetry_entry_must_be_one_of_its_own_nodes_outputs():
+    from schemas.messages import WheelCommand
+    from stack.compose import owned_keys
+    from stack.dataflow import foreign_entry
+
+    owned = owned_keys(load(STEP))
+    assert set(owned["drive.6"]) == {"wheel/6/command"} and set(owned["sim"]) == {"wheels/state", "body/state"}
+    assert owned["recorder"] == {}  # it puts nothing: any entry of its own would be forged
+    honest = WheelCommand(tick=0, wheel=6, torque=0.0, v_ref=0.0, v=0.0, tau=0.0)
+    assert foreign_entry(owned["drive.6"], "wheel/6/command", honest) is None
+    assert foreign_entry(owned["drive.3"], "wheel/6/command", honest) == "wheel/6/command is not one of its outputs"
+    assert foreign_entry(owned["drive.3"], "wheel/3/command", honest) == "wheel=6 on wheel/3/command"
+    state = WheelStates(tick=0, t=0.0, angle=[0.0], omega=[0.0], load=[0.0])
+    assert foreign_entry(owned["drive.6"], "wheel/6/command", state) == (
+        "wheel/6/command carries WheelStates, declared WheelCommand"
+    )
+    assert foreign_entry(None, "anything", state) is None  # a node outside the flow: unchecked

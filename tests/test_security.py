@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from schemas.codec import encode
-from schemas.messages import WheelCommand
+from schemas.codec import encode, encode_batch
+from schemas.messages import BodyState, SlipEstimate, WheelCommand, WheelStates
 from stack import keys, security
 from stack.compose import build_node, load
 from stack.node import make_event
@@ -25,6 +25,7 @@ from tests.conftest import holostep, start_holostep, wait_for_line
 
 FLAT = "compose/flat.yaml"
 SHORT = ["--set", "supervisor.duration_s=0.5"]
+SHORT_TICKS = 100  # 0.5 s at 200 Hz
 TORQUE_LIMIT = 3.5  # compose/vehicles/default.yaml motor torque_limit, N m
 ROUNDS_PER_S = 1000  # each round: a command per attacked wheel per session, 5x the control rate (200 Hz)
 
@@ -203,11 +204,14 @@ class Insider(Rogue):
         pub = session.declare_publisher(keys.absolute("flat", self.key))
         tick = 0
         while not self.stop.wait(self.every_s):
-            payload, encoding = encode(self.forged(tick))
+            payload, encoding = self.payload(tick)
             pub.put(payload, encoding=encoding)
             self.sent += 1
             tick += 1
         session.close()
+
+    def payload(self, tick: int) -> tuple[bytes, zenoh.Encoding]:
+        return encode(self.forged(tick))
 
 
 class WrongWheel(Insider):
@@ -226,6 +230,27 @@ class FinishForger(Insider):
 
     def forged(self, tick: int) -> object:
         return make_event("drive.0", "run.finished", "climbed the step", tick=1, ok=True, climbed=True)
+
+
+class TelemetryForger(Insider):
+    """Drive 0 on its own telemetry key, in a batch that says it comes from drive 0, reporting what
+    only other nodes put: every wheel's state, the body's state, another wheel's command, and its
+    own key carrying another type. Each would rewrite the recording (its hash is the wheel states')."""
+
+    user, key, every_s = "drive.0", "telemetry/drive.0", 0.005
+
+    def payload(self, tick: int) -> tuple[bytes, zenoh.Encoding]:
+        t, n = tick % SHORT_TICKS, 7
+        entries = [
+            WheelStates(tick=t, t=t / 200, angle=[9.0] * n, omega=[9.0] * n, load=[0.0] * n),
+            BodyState(tick=t, t=t / 200, link_angles=None, pitch=0.0, roll=0.0, pose=[9.0, 0, 0.5, 0, 0, 0, 1]),
+            WheelCommand(tick=t, wheel=3, torque=0.0, v_ref=0.0, v=0.0, tau=0.0),
+            WheelCommand(tick=t, wheel=3, torque=0.0, v_ref=0.0, v=0.0, tau=0.0),
+            SlipEstimate(tick=t, method="x", e=[0.0] * n, cond1=[False] * n, cond2=[False] * n, c_i=[0.0] * n, c=0.0),
+        ]
+        where = ["wheels/state", "body/state", "wheel/3/command", "wheel/0/command", "wheel/0/command"]
+        rows = [(k, tick, time.time(), type(m), encode(m)[0]) for k, m in zip(where, entries, strict=True)]
+        return encode_batch("drive.0", rows)
 
 
 def attacked(tmp_path: Path, reap: list, insider: type[Insider]) -> tuple[dict, Path, Rogue, int, str]:
@@ -258,6 +283,25 @@ def test_a_run_finished_from_a_node_that_does_not_own_the_mission_is_refused(tmp
     assert "run finished (ok): drive done" in out, out[-3000:]  # the supervisor's own, at the mission's end
     got = json.loads((run / "summary.json").read_text())
     assert (got["ticks"], got["trajectory_hash"]) == (reference["ticks"], reference["trajectory_hash"])
+
+
+@pytest.mark.slow  # two runs, about 20 s here
+def test_a_node_reporting_other_nodes_outputs_in_its_telemetry_changes_no_recording(tmp_path, reap):
+    reference, run, forger, rc, out = attacked(tmp_path, reap, TelemetryForger)
+    assert rc == 0 and forger.opened == ["drive.0"] and forger.sent > 20, (forger.sent, out[-3000:])
+    got = json.loads((run / "summary.json").read_text())
+    assert (got["ticks"], got["trajectory_hash"]) == (reference["ticks"], reference["trajectory_hash"])
+    refused = json.loads((run / "stats" / "recorder.json").read_text())["rejected"]
+    # five forged entries a batch, every batch: counted on the key they came on
+    assert refused.get("holostep/flat/telemetry/drive.0", 0) >= 5 * forger.sent // 2, (refused, forger.sent)
+    for why in (
+        "wheels/state is not one of its outputs",
+        "body/state is not one of its outputs",
+        "wheel/3/command is not one of its outputs",
+        "wheel=3 on wheel/0/command",
+        "wheel/0/command carries SlipEstimate, declared WheelCommand",
+    ):
+        assert f"forged entry from drive.0: {why}" in out, why
 
 
 def test_estop_reaches_a_secure_run_as_the_operator_only(tmp_path, reap):
