@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from stack import security
 from stack.compose import ComposeError, load
 from stack.security import SecurityError
 
@@ -34,7 +35,14 @@ def cmd_up(args: argparse.Namespace) -> int:
     host = getattr(args, "host", None)
     certs = Path(args.certs).resolve() if getattr(args, "certs", None) else None
     hosts.check(compose, host, certs)
-    return Launcher(compose, _run_dir(args.run_dir, compose.name), host=host, certs=certs).run()
+    passwords = None
+    if getattr(args, "credentials_fd", None) is not None:
+        if not compose.router.secure:
+            raise SecurityError("--credentials-fd needs --secure")
+        local = [n for s, _, n in compose.node_ids() if host is None or compose.services[s].host == host]
+        passwords = security.read_passwords(args.credentials_fd, local)
+    run_dir = _run_dir(args.run_dir, compose.name)
+    return Launcher(compose, run_dir, host=host, certs=certs, passwords=passwords).run()
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
@@ -240,8 +248,7 @@ def _send(args: argparse.Namespace, key: str, msg: object, what: str) -> int:
         except (OSError, ValueError, KeyError) as exc:
             print(f"holostep: {what} --run-dir {run}: no router.json ({exc})", file=sys.stderr)
             return EXIT_USAGE
-        if (run / security.SECURE_DIR / security.USERS).is_file():
-            login = security.client_config(run, security.OPERATOR)
+        login = security.operator_login(run)
     if not endpoints:
         print(f"holostep: {what}: give --connect ENDPOINT or --run-dir DIR", file=sys.stderr)
         return EXIT_USAGE
@@ -329,6 +336,13 @@ def parser() -> argparse.ArgumentParser:
         "--secure",
         action="store_true",
         help="a user and password per node, a default-deny access control made from what each node declares",
+    )
+    up.add_argument(
+        "--credentials-fd",
+        type=int,
+        metavar="FD",
+        help="--secure: read every local node's and the operator's password from this inherited descriptor "
+        "(a JSON object user -> password, e.g. from a secret store) instead of making fresh ones",
     )
     up.add_argument("--host", help="start only this host's services (compose router.hosts) and meet the others")
     up.add_argument("--certs", help="holostep certs directory: TLS with mTLS between hosts under --secure")

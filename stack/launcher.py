@@ -76,13 +76,18 @@ class Launcher:
         echo: Callable[[str], None] = echo_line,
         host: str | None = None,
         certs: Path | None = None,
+        passwords: dict[str, str] | None = None,
     ) -> None:
         """`host`: start only that host's services (compose `router.hosts`); None: all of them here.
-        `certs`: the `holostep certs` directory, for TLS between hosts under `router.secure`."""
+        `certs`: the `holostep certs` directory, for TLS between hosts under `router.secure`.
+        `passwords`: under --secure, each local node's and the operator's (None: fresh ones); they
+        stay in this process and reach each worker on its own inherited pipe."""
         self.compose = compose
         self.host = host
         self.certs = certs
         self.secure = compose.router.secure
+        self.passwords = passwords
+        self.peers: dict[str, str] = {}
         self.session: zenoh.Session | None = None
         self.subs: list = []
         self.run_dir = run_dir
@@ -110,8 +115,10 @@ class Launcher:
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
             if self.secure:
-                peers = hosts.peer_passwords(self.compose, self.host, self.certs)
-                security.write_credentials(self.run_dir, [n for _, _, n in self._local_nodes()], peers)
+                self.peers = hosts.peer_passwords(self.compose, self.host, self.certs)
+                if self.passwords is None:
+                    self.passwords = security.new_passwords([n for _, _, n in self._local_nodes()])
+                security.write_operator(self.run_dir, self.passwords[security.OPERATOR])
             else:
                 self._open()  # under --secure the router opens once the nodes have declared their keys
             if self._start_in_order():
@@ -175,14 +182,21 @@ class Launcher:
     def _spawn(self, service: str, index: int, node_id: str, restarts: int = 0) -> None:
         log = (self.run_dir / "logs" / f"{node_id}.log").open("ab")
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [os.getcwd(), os.environ.get("PYTHONPATH")]))}
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "stack.worker", str(self.run_dir), service, str(index)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent,
-            env=env,
-        )
+        # under --secure the node's own password, and only its own, on a pipe the child inherits
+        handed = [security.hand_over(self.passwords[node_id])] if self.passwords is not None else []
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "stack.worker", str(self.run_dir), service, str(index), *map(str, handed)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                preexec_fn=_die_with_parent,
+                env=env,
+                pass_fds=handed,
+            )
+        finally:
+            for fd in handed:
+                os.close(fd)
         self.children[node_id] = Child(service, index, node_id, proc, restarts)
         thread = threading.Thread(target=self._pump, args=(node_id, proc.stdout, log), daemon=True)
         thread.start()
@@ -227,7 +241,12 @@ class Launcher:
                 self._finish(EXIT_USAGE, str(exc))
                 return False
             others = [h for h in self.compose.router.hosts if h != self.host] if self.host else []
-            self._open(security.router_config(self.run_dir, security.access_control(self.robot, decls, others)))
+            acl = security.access_control(self.robot, decls, others)
+            users = security.dictionary(self.passwords or {}, self.peers)
+            try:
+                self._open(security.router_config(self.run_dir, acl, users))
+            finally:
+                os.close(users)  # read by the router as it opened
             return self._wait_ready({n for _, _, n in self.compose.node_ids()}, deadline)
         return True
 

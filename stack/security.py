@@ -16,8 +16,9 @@ once every node has. The ownership the issue asks for (only the plant puts state
 drive i puts `wheel/{i}/command`, only the supervisor puts references) then holds
 because no two nodes may declare intersecting outputs: `check_outputs` refuses that.
 
-Threat model: someone who can reach the router over the network. Processes of the same
-OS user can read the run dir (the credentials are mode 0600 for other users).
+Each process holds only its own password (the launcher hands it over on a pipe); the router's
+dictionary is read from a pipe too. Threat model (docs/runtime.md): a rogue client on the
+network, or one hijacked node; not root or another process of the same OS user.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import Any
 from stack import keys
 
 SECURE_DIR = "secure"
-USERS = "users.txt"
+OPERATOR_FILE = "operator"
 ACL_FILE = "acl.json"
 OPERATOR = "operator"  # `holostep estop --run-dir`: may put what nodes listen to and no node puts
 PEER_SECRET = "routers.secret"  # in a certs dir: the routers of one deployment derive their passwords from it
@@ -206,37 +207,80 @@ def _private_dir(path: Path) -> Path:
     return path
 
 
-def write_credentials(run_dir: Path, node_ids: list[str], peers: dict[str, str] | None = None) -> Path:
-    """One fresh password per node for this run, in the router's usrpwd dictionary (0600).
-    `peers` adds other hosts' routers (user -> password) to the same dictionary."""
-    folder = _private_dir(run_dir / SECURE_DIR)
-    lines = [f"{n}:{secrets.token_urlsafe(24)}" for n in [*node_ids, OPERATOR]]
-    lines += [f"{u}:{p}" for u, p in (peers or {}).items()]
-    path = folder / USERS
+def _write_private(path: Path, text: str) -> Path:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
-        f.write("\n".join(lines) + "\n")
+        f.write(text)
     os.chmod(path, 0o600)
     return path
 
 
-def password(run_dir: Path, user: str) -> str:
-    for line in (run_dir / SECURE_DIR / USERS).read_text().splitlines():
-        name, _, pw = line.partition(":")
-        if name == user:
-            return pw
-    raise SecurityError(f"no credentials for {user} in {run_dir / SECURE_DIR / USERS}")
+def new_passwords(node_ids: list[str]) -> dict[str, str]:
+    """A fresh password for each node and for the operator, for this run only."""
+    return {n: secrets.token_urlsafe(24) for n in [*node_ids, OPERATOR]}
 
 
-def client_config(run_dir: Path, node_id: str) -> dict[str, Any]:
-    """The usrpwd part of a node's session config."""
-    return {"transport/auth/usrpwd/user": node_id, "transport/auth/usrpwd/password": password(run_dir, node_id)}
+def read_passwords(fd: int, node_ids: list[str]) -> dict[str, str]:
+    """Passwords a caller hands over on an inherited descriptor (a JSON object user -> password),
+    e.g. from a deployment's secret store: every node's and the operator's, nothing missing."""
+    try:
+        with os.fdopen(fd, "r") as f:
+            given = json.load(f)
+    except OSError as exc:
+        raise SecurityError(f"--credentials-fd {fd}: cannot read it ({exc.strerror})") from None
+    except ValueError as exc:
+        raise SecurityError(f"--credentials-fd {fd}: not a JSON object ({exc})") from None
+    if not isinstance(given, dict) or not all(isinstance(v, str) and v for v in given.values()):
+        raise SecurityError(f"--credentials-fd {fd}: expected a JSON object of user -> password")
+    missing = [n for n in [*node_ids, OPERATOR] if n not in given]
+    if missing:
+        raise SecurityError(f"--credentials-fd {fd}: no password for {', '.join(missing)}")
+    return {n: given[n] for n in [*node_ids, OPERATOR]}
 
 
-def router_config(run_dir: Path, acl: dict[str, Any]) -> dict[str, Any]:
-    users = run_dir / SECURE_DIR / USERS
-    (run_dir / SECURE_DIR / ACL_FILE).write_text(json.dumps(acl, indent=2))
-    return {"access_control": acl, "transport/auth/usrpwd/dictionary_file": str(users)}
+def dictionary(passwords: dict[str, str], peers: dict[str, str] | None = None) -> int:
+    """The router's usrpwd dictionary on a pipe's read end, never in a file: Zenoh reads it once,
+    as the router opens, through `/proc/self/fd/N` (`router_config`); the launcher then closes it."""
+    lines = [f"{u}:{p}" for u, p in {**passwords, **(peers or {})}.items()]
+    return hand_over("\n".join(lines) + "\n")
+
+
+def write_operator(run_dir: Path, pw: str) -> Path:
+    """The operator's login, the one credential at rest: `holostep estop/resume --run-dir` read it.
+    It lets a person stop or resume the run and give a body command, nothing a node puts."""
+    return _write_private(_private_dir(run_dir / SECURE_DIR) / OPERATOR_FILE, pw + "\n")
+
+
+def operator_login(run_dir: Path) -> dict[str, Any] | None:
+    """The operator's session settings for a --secure run; None for a run without."""
+    path = run_dir / SECURE_DIR / OPERATOR_FILE
+    return client_config(OPERATOR, path.read_text().strip()) if path.is_file() else None
+
+
+def hand_over(password: str) -> int:
+    """A pipe's read end holding `password`, for one child to inherit: never argv or the
+    environment, which other users can read under /proc."""
+    r, w = os.pipe()
+    os.write(w, password.encode())
+    os.close(w)
+    return r
+
+
+def take_over(fd: int) -> str:
+    """The password a worker was handed (`hand_over`), read once; the descriptor is closed."""
+    with os.fdopen(fd, "rb") as f:
+        return f.read().decode()
+
+
+def client_config(user: str, password: str) -> dict[str, Any]:
+    """The usrpwd part of a session config."""
+    return {"transport/auth/usrpwd/user": user, "transport/auth/usrpwd/password": password}
+
+
+def router_config(run_dir: Path, acl: dict[str, Any], users_fd: int) -> dict[str, Any]:
+    """`users_fd`: the `dictionary` pipe, read through this process's own /proc entry."""
+    (_private_dir(run_dir / SECURE_DIR) / ACL_FILE).write_text(json.dumps(acl, indent=2))
+    return {"access_control": acl, "transport/auth/usrpwd/dictionary_file": f"/proc/self/fd/{users_fd}"}
 
 
 # ---- routers of several hosts -----------------------------------------------------------

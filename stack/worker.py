@@ -55,6 +55,7 @@ def _router_endpoints(run_dir: Path, timeout_s: float) -> list[str]:
 
 def main(argv: list[str]) -> int:
     run_dir, service, index = Path(argv[0]), argv[1], int(argv[2])
+    password = security.take_over(int(argv[3])) if len(argv) > 3 else None  # --secure: this node's, from a pipe
     compose = Compose.model_validate_json((run_dir / "compose.json").read_text())
     replicas = compose.services[service].replicas
     logs.setup(service if replicas == 1 else f"{service}.{index}")
@@ -67,7 +68,10 @@ def main(argv: list[str]) -> int:
     extra = None
     if compose.router.secure:  # the router's ACL is made from what the built nodes declare
         security.write_declaration(run_dir, node)
-        extra = security.client_config(run_dir, node.ctx.node_id)
+        if password is None:
+            log.error("cannot start: a --secure run hands each worker its password; none was given")
+            return 1
+        extra = security.client_config(node.ctx.node_id, password)
     endpoints = _router_endpoints(run_dir, compose.timeouts.ready_s)
     session = open_node(compose.router.session, endpoints, compose.router.multicast, extra, compose.timeouts.lease_ms)
     runner = runner_for(compose.mode)(

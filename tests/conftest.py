@@ -37,13 +37,14 @@ def holostep(*args: str, timeout: float = 600, **kw) -> subprocess.CompletedProc
     )
 
 
-def start_holostep(*args: str) -> subprocess.Popen:
+def start_holostep(*args: str, **kw) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "stack.cli", *with_test_lease(args)],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        **kw,
     )
 
 

@@ -8,6 +8,7 @@ get through, they complete the plant's lockstep set before the drive agents do.
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from pathlib import Path
@@ -89,9 +90,9 @@ class Rogue(threading.Thread):
     """Waits for the run's router, then tries to open as nobody, with a wrong password, and as
     other nodes (the estimator, and drive 0 for the other wheels), and floods wheel commands."""
 
-    def __init__(self, run: Path, secure: bool) -> None:
+    def __init__(self, run: Path, secure: bool, passwords: dict[str, str]) -> None:
         super().__init__(daemon=True)
-        self.dir, self.secure = run, secure
+        self.dir, self.secure, self.passwords = run, secure, passwords
         self.stop = threading.Event()
         self.refused: list[str] = []
         self.opened: list[str] = []
@@ -111,9 +112,8 @@ class Rogue(threading.Thread):
         router = self.run_dir_file("router.json")
         endpoint = json.loads(router.read_text())["endpoints"][0]
         attempts = [("plain", None, None), ("wrong-password", "drive.0", "not-the-password")]
-        if self.secure:
-            users = self.dir / security.SECURE_DIR / security.USERS
-            attempts += [(u, u, security.password(self.dir, u)) for u in ("estimator", "drive.0") if users.is_file()]
+        if self.secure:  # what a node holds: its own login, valid, used for what it may not put
+            attempts += [(u, u, self.passwords[u]) for u in ("estimator", "drive.0")]
         sessions = [s for name, u, p in attempts if (s := self._open(endpoint, name, u, p)) is not None]
         # as drive.0 it may put wheel/0/command (that is its own key): it attacks the others
         wheels = {name: [i for i in range(7) if name != f"drive.{i}"] for name in self.opened}
@@ -144,10 +144,27 @@ class Rogue(threading.Thread):
         return path
 
 
+def secure_up(run: Path, passwords: dict[str, str], *args: str):
+    """`holostep up FLAT --secure` with the passwords given on a pipe (--credentials-fd), as a
+    deployment's secret store would: the test then holds the one login its insider abuses."""
+    fd = security.hand_over(json.dumps(passwords))
+    try:
+        return start_holostep("up", FLAT, *args, "--secure", "--credentials-fd", str(fd), "--run-dir", str(run),
+                              pass_fds=(fd,))  # fmt: skip
+    finally:
+        os.close(fd)
+
+
+def flat_passwords() -> dict[str, str]:
+    return security.new_passwords([n for _, _, n in load(FLAT).node_ids()])
+
+
 def run_with_rogue(run: Path, reap: list, secure: bool, kind: type[Rogue] = Rogue) -> tuple[int, dict, Rogue, str]:
-    rogue = kind(run, secure)
+    passwords = flat_passwords()
+    rogue = kind(run, secure, passwords)
     rogue.start()
-    proc = start_holostep("up", FLAT, *SHORT, *(["--secure"] if secure else []), "--run-dir", str(run))
+    open_args = ("up", FLAT, *SHORT, "--run-dir", str(run))
+    proc = secure_up(run, passwords, *SHORT) if secure else start_holostep(*open_args)
     reap.append(proc)
     try:
         out, _ = proc.communicate(timeout=120)
@@ -197,8 +214,7 @@ class Insider(Rogue):
 
     def run(self) -> None:
         endpoint = json.loads(self.run_dir_file("router.json").read_text())["endpoints"][0]
-        self.run_dir_file(f"{security.SECURE_DIR}/{security.USERS}")
-        session = self._open(endpoint, self.user, self.user, security.password(self.dir, self.user))
+        session = self._open(endpoint, self.user, self.user, self.passwords[self.user])
         if session is None:
             return
         pub = session.declare_publisher(keys.absolute("flat", self.key))
@@ -302,6 +318,50 @@ def test_a_node_reporting_other_nodes_outputs_in_its_telemetry_changes_no_record
         "wheel/0/command carries SlipEstimate, declared WheelCommand",
     ):
         assert f"forged entry from drive.0: {why}" in out, why
+
+
+def _holding(root: Path, secrets_: dict[str, str]) -> dict[str, list[str]]:
+    """Which files under `root` hold which of the passwords."""
+    found: dict[str, list[str]] = {}
+    for path in root.rglob("*"):
+        if path.is_file():
+            data = path.read_bytes()
+            found.update({str(path.relative_to(root)): [u for u, p in secrets_.items() if p.encode() in data]})
+    return {k: v for k, v in found.items() if v}
+
+
+def test_no_file_or_process_listing_holds_a_nodes_password(tmp_path, reap):
+    """Each worker gets its own password on a pipe; the router's dictionary never touches the disk;
+    only the operator's login is at rest. Checked while the run goes and after it."""
+    passwords = flat_passwords()
+    nodes = {u: p for u, p in passwords.items() if u != security.OPERATOR}
+    run = tmp_path / "run"
+    proc = secure_up(run, passwords, "--set", "supervisor.duration_s=2")
+    reap.append(proc)
+    wait_for_line(proc, "run started")
+    assert _holding(run, nodes) == {}, "a file of the running set holds a node's password"
+    pids = json.loads((run / "processes.json").read_text())
+    for node_id, pid in pids.items():  # argv and environment are readable by other users
+        for what in ("cmdline", "environ"):
+            data = Path(f"/proc/{pid}/{what}").read_bytes()
+            assert not any(p.encode() in data for p in passwords.values()), (node_id, what)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, out[-3000:]
+    assert _holding(run, passwords) == {"secure/operator": [security.OPERATOR]}
+    assert (run / "secure" / "operator").stat().st_mode & 0o077 == 0
+
+
+def test_credentials_handed_over_must_name_every_node_and_say_what_is_missing(tmp_path):
+    given = {u: p for u, p in flat_passwords().items() if u not in ("drive.3", "recorder")}
+    fd = security.hand_over(json.dumps(given))
+    try:
+        res = holostep("up", FLAT, "--secure", "--credentials-fd", str(fd), "--run-dir", str(tmp_path), pass_fds=(fd,))
+    finally:
+        os.close(fd)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert "no password for recorder, drive.3" in res.stderr, res.stderr  # in start order
+    res = holostep("up", FLAT, "--credentials-fd", "0", "--run-dir", str(tmp_path))
+    assert res.returncode == 2 and "--credentials-fd needs --secure" in res.stderr, res.stderr
 
 
 def test_estop_reaches_a_secure_run_as_the_operator_only(tmp_path, reap):
