@@ -48,3 +48,18 @@ def test_body_speed_slip_is_eq_6_with_the_wheels_flat_floor_ratio():
     f = run(100, slip=lambda k: [0.0, 0.0], normal=lambda k: [30.0, 30.0], omega=lambda k: [0.4 / 0.066] * 2, vx=0.2)
     assert f["body"]["peak_contact"] == pytest.approx(0.5)
     assert f["body"]["mean_abs"] == pytest.approx(0.5)
+
+
+def test_slip_peaks_are_spans_above_30_percent_joined_across_gaps_shorter_than_the_window():
+    rolling = 0.2 / 0.066
+
+    def bumps(k):  # 0.5 s at 0.8 from 1 s, two 0.2 s bursts 0.1 s apart from 2.5 s, 0.25 at 4 s
+        t = k * DT
+        s = 0.8 if 1.0 <= t < 1.5 or 2.5 <= t < 2.7 or 2.8 <= t < 3.0 else (0.25 if 4.0 <= t < 4.5 else 0.0)
+        return [s, 0.0]
+
+    f = run(1200, slip=bumps, normal=lambda k: [30.0, 30.0], omega=lambda k: [rolling, rolling])
+    eps = f["contact"]["episodes"]
+    assert len(eps) == 2, eps  # the 25 % span is no peak; the two bursts are one
+    assert eps[0]["peak"] == pytest.approx(0.8) and 1.0 < eps[0]["start_s"] < 1.2 < 1.5 < eps[0]["end_s"] < 1.8
+    assert 2.5 < eps[1]["start_s"] < 2.7 and 3.0 < eps[1]["end_s"] < 3.3, eps[1]

@@ -26,6 +26,7 @@ TURNING_M_S = 0.05
 WINDOW_S = 0.3
 STATIC_TICKS = 10
 MIN_COUNTED = 0.5  # a window speaks only if at least half of its samples count
+EPISODE_SLIP = 0.3  # a slip peak: smoothed slip above this, well clear of rolling's few per cent
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,8 @@ def _smoothed(values: np.ndarray, counted: np.ndarray, width: int) -> np.ndarray
     return np.where(n >= MIN_COUNTED * np.minimum(idx - lo, width)[:, None], mean, np.nan)
 
 
-def _figures(slip: np.ndarray, counted: np.ndarray, wheels: list[WheelInfo], dt: float, peak_slip: float):
+def _figures(slip: np.ndarray, counted: np.ndarray, wheels: list[WheelInfo], t: np.ndarray, peak_slip: float):
+    dt = float(np.median(np.diff(t)))
     smooth = _smoothed(slip, counted, max(1, round(WINDOW_S / dt)))
 
     def peak(cols: list[int]) -> float | None:
@@ -68,12 +70,31 @@ def _figures(slip: np.ndarray, counted: np.ndarray, wheels: list[WheelInfo], dt:
     groups = sorted({w.group for w in wheels}, key=[w.group for w in wheels].index)
     above = np.abs(np.nan_to_num(smooth, nan=0.0)) > peak_slip  # the curve ignores the sign
     return {
+        "episodes": episodes(smooth, t, dt),
         "peak_contact": peak(list(range(len(wheels)))),
         "mean_abs": float(np.abs(slip[counted]).mean()) if counted.any() else None,
         "per_group": {g: peak([i for i, w in enumerate(wheels) if w.group == g]) for g in groups},
         "per_wheel_peak": [peak([i]) for i in range(len(wheels))],
         "time_above_peak_grip_s": {w.name: float(above[:, i].sum() * dt) for i, w in enumerate(wheels)},
     }
+
+
+def episodes(smooth: np.ndarray, t: np.ndarray, dt: float) -> list[dict[str, float]]:
+    """The slip peaks of a run, as the paper counts them (three: front, middle, rear groups meeting
+    the step): spans where some counted wheel's smoothed slip exceeds EPISODE_SLIP, joined across
+    gaps shorter than the smoothing window, each with its start, its peak and when it peaked."""
+    top = np.nanmax(np.where(np.isfinite(smooth), smooth, -np.inf), axis=1) if smooth.size else np.array([])
+    hot = np.flatnonzero(top > EPISODE_SLIP)
+    if hot.size == 0:
+        return []
+    joined = max(1, round(WINDOW_S / dt))
+    cuts = np.flatnonzero(np.diff(hot) > joined)
+    spans = zip(np.r_[hot[0], hot[cuts + 1]], np.r_[hot[cuts], hot[-1]], strict=True)
+    out = []
+    for lo, hi in spans:
+        at = lo + int(np.argmax(top[lo : hi + 1]))
+        out.append({"start_s": float(t[lo]), "end_s": float(t[hi]), "peak_s": float(t[at]), "peak": float(top[at])})
+    return out
 
 
 def slip_figures(
@@ -88,7 +109,7 @@ def slip_figures(
     """Both slips' figures over the rows given (one per plant tick, in tick order); None without rows."""
     if len(t) <= STATIC_TICKS:
         return None
-    dt = float(np.median(np.diff(t)))
+    times = np.asarray(t, dtype=float)
     n_arr = np.asarray(normal, dtype=float)
     rim = np.asarray(omega, dtype=float) * np.array([w.radius for w in wheels])
     static = n_arr[:STATIC_TICKS].mean(axis=0)
@@ -103,6 +124,6 @@ def slip_figures(
             "peak_grip_slip": peak_slip,
             "counted_fraction": float(counted.mean()),
         },
-        "contact": _figures(np.asarray(contact_slip, dtype=float), counted, wheels, dt, peak_slip),
-        "body": _figures(body, counted, wheels, dt, peak_slip),
+        "contact": _figures(np.asarray(contact_slip, dtype=float), counted, wheels, times, peak_slip),
+        "body": _figures(body, counted, wheels, times, peak_slip),
     }

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from services.pose import line_offset
-from services.recorder.slip_metrics import WheelInfo, slip_figures
+from services.recorder.slip_metrics import EPISODE_SLIP, WheelInfo, slip_figures
 
 
 def wheel_line(tick: int, angle: float, omega: float, load: float) -> bytes:
@@ -177,6 +177,9 @@ def render(result: dict[str, Any]) -> str:
                 f"slip, wheels in contact and turning, {label}: peak {_pct(f['peak_contact'])}  "
                 f"mean |S| {_pct(f['mean_abs'])}  per group: {groups}"
             )
+        peaks = ", ".join(f"{_pct(e['peak'])} at {e['peak_s']:.1f} s" for e in slip["contact"]["episodes"])
+        lines.append(f"slip peaks above {_pct(EPISODE_SLIP)} (contact-point v): {len(slip['contact']['episodes'])}"
+                     f"{': ' + peaks if peaks else ''}")  # fmt: skip
     if (track := result.get("track")) is not None:
         lines.append(
             f"off the start line: at most {100 * track['max_offset_m']:.1f} cm, "
