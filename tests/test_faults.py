@@ -6,9 +6,13 @@ every wheel's applied torque to zero, and adds a row to the report (printed at t
 written as JSON; `--fault-report PATH` also writes it where tests/reliability_doc.py
 turns it into docs/reliability.md's table).
 
-Realtime mode: the plant runs on the wall clock, so "within 100 ms" means what it says.
-The lockstep row is the timeout path: a hung drive stalls the plant, whose lockstep
-timeout is the fault.
+Realtime mode: the plant runs on the wall clock. The lockstep row is the timeout path: a hung
+drive stalls the plant, whose lockstep timeout is the fault.
+
+The tests assert what must hold on any host: the fault is seen by the right detector, every
+wheel's torque goes to zero and stays there, the run fails, the recording reads back, nothing is
+left running. How fast is a figure of the host's load: `bench/faults.py` runs this module and
+checks the latencies against their bounds (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -31,19 +35,19 @@ pytestmark = pytest.mark.slow
 STEP = "compose/step125.yaml"
 ROBOT = "step125"
 N = 7
-LEASE_MS = 500  # the compose default, timeouts.lease_s
-KILL_BOUND_MS = 100.0
-# A hung process is silent, not gone: Zenoh declares it dead one lease after the last thing it
-# heard from it, which is the moment of the SIGSTOP. So the hang is seen one lease after the stop,
-# and the reaction to it has the same budget as the reaction to a kill.
-HANG_BOUND_MS = LEASE_MS + KILL_BOUND_MS
+LEASE_MS = 500  # a hang is seen on the lease: short, so that the SIGSTOP rows are quick
+# A killed process closes its socket: seen at once, whatever the lease. Its rows run with a lease
+# this long, so a detection before it can only have come from the closed socket.
+KILL_LEASE_MS = 5000
 RERUN = str(Path(ROOT, ".venv/bin/rerun")) if Path(ROOT, ".venv/bin/rerun").exists() else "rerun"
-# the lease the bounds are made of, set back over the tests' longer one (tests/conftest.py)
-REALTIME = [
-    *("--set", "mode=realtime"),
-    *("--set", "supervisor.time_limit_s=120"),
-    *("--set", f"timeouts.lease_s={LEASE_MS / 1e3:g}"),
-]
+REALTIME = [*("--set", "mode=realtime"), *("--set", "supervisor.time_limit_s=120")]
+
+
+def lease(ms: int) -> list[str]:
+    """The lease of a row, set over the tests' longer one (tests/conftest.py)."""
+    return ["--set", f"timeouts.lease_s={ms / 1e3:g}"]
+
+
 DRIVING_S = 2.0  # before the kill: the vehicle is moving, some torque is nonzero
 
 ROWS: list[dict] = []
@@ -87,22 +91,21 @@ def reap_pid(pid: int) -> None:
         os.kill(pid, signal.SIGKILL)
 
 
-def assert_bounds(lat: Latency, sig: signal.Signals, plant_killed: bool) -> None:
-    bound = KILL_BOUND_MS if sig == signal.SIGKILL else HANG_BOUND_MS
+def assert_safe(lat: Latency, sig: signal.Signals, plant_killed: bool) -> None:
     assert lat.moving_before, "no torque before the kill: nothing to measure"
     assert lat.detected_ms is not None, "the fault was never reported"
-    assert lat.detected_ms <= bound, f"fault reported {lat.detected_ms} ms after the kill (bound {bound})"
-    if plant_killed:
-        assert lat.zero_ms is None and lat.last_state_ms is not None and lat.last_state_ms <= bound
+    if sig == signal.SIGKILL:
+        assert lat.detected_ms < KILL_LEASE_MS, f"a kill seen {lat.detected_ms} ms after: on the lease, not the socket"
+    if plant_killed:  # a dead or frozen plant applies nothing; at most the tick in flight as the signal lands
+        assert lat.zero_ms is None and lat.ticks_after <= 1, lat
     else:
         assert lat.zero_ms is not None, f"torque never all zero after the kill ({lat.ticks_after} ticks after)"
-        assert lat.zero_ms <= bound, f"every wheel's torque zero {lat.zero_ms} ms after the kill (bound {bound})"
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP], ids=["SIGKILL", "SIGSTOP"])
 @pytest.mark.parametrize("kind", ["recorder", "sim", "estimator", "supervisor"])
 def test_a_dead_or_hung_service_stops_every_wheel_and_fails_the_run(tmp_path, reap, kind, sig):
-    proc, probe = start(tmp_path, reap, *REALTIME)
+    proc, probe = start(tmp_path, reap, *REALTIME, *lease(KILL_LEASE_MS if sig == signal.SIGKILL else LEASE_MS))
     pid = pids(tmp_path)[kind]
     try:
         time.sleep(DRIVING_S)
@@ -141,7 +144,7 @@ def test_a_dead_or_hung_service_stops_every_wheel_and_fails_the_run(tmp_path, re
             probe=probed,
         ).as_dict()
     )
-    assert_bounds(lat, sig, plant_killed=kind == "sim")
+    assert_safe(lat, sig, plant_killed=kind == "sim")
 
 
 def loads_between(probe: Probe, start: float, end: float) -> list[float]:
@@ -173,7 +176,7 @@ def test_a_restarted_drive_leaves_the_run_safely_stopped_until_the_operator_resu
     """One run, two faults: drive.3 killed, then drive.5 hung; each time the launcher restarts it
     (the hung one killed first, by PID), torque stays zero, and `holostep resume` drives on."""
     restart = ["--set", "drive.restart={policy: on-failure, max_restarts: 2}"]
-    proc, probe = start(tmp_path, reap, *REALTIME, *restart)
+    proc, probe = start(tmp_path, reap, *REALTIME, *lease(LEASE_MS), *restart)
     endpoint = json.loads((tmp_path / "router.json").read_text())["endpoints"][0]
     first = pids(tmp_path)
     walls: list[tuple[str, signal.Signals, float, float]] = []
@@ -218,7 +221,7 @@ def test_a_restarted_drive_leaves_the_run_safely_stopped_until_the_operator_resu
                 probe=measure(probe.snapshot(), kill_wall, N, until=stopped_until),
             ).as_dict()
         )
-        assert_bounds(lat, sig, plant_killed=False)
+        assert_safe(lat, sig, plant_killed=False)
 
 
 def test_lockstep_a_hung_drive_is_a_timeout_fault_with_zero_torque_never_a_hang(tmp_path, reap):
@@ -257,5 +260,6 @@ def test_lockstep_a_hung_drive_is_a_timeout_fault_with_zero_torque_never_a_hang(
     assert lat.moving_before and lat.detected_ms is not None
     # the timeout runs from when the plant began to wait for the tick, up to a period before the stop
     # whichever waits on drive.3 first (the plant for its command, the estimator for its report)
-    assert "fault.timeout" in lat.detected_by and lat.detected_ms <= 1000.0 + KILL_BOUND_MS, lat
-    assert lat.zero_ms is None and lat.last_state_ms is not None and lat.last_state_ms <= KILL_BOUND_MS, lat
+    assert "fault.timeout" in lat.detected_by, lat
+    # the plant can finish one tick on the command drive.3 put just before its stop, and no more
+    assert lat.zero_ms is None and lat.ticks_after <= 1, lat
