@@ -15,7 +15,7 @@ from schemas.base import Message
 from schemas.messages import Event, RunInfo
 from stack import keys
 from stack.compose import Compose, build_node, finishers, owned_keys
-from stack.dataflow import Topic, foreign_entry
+from stack.dataflow import Topic, foreign_entry, refused_event
 from stack.gate import TickGate
 from stack.node import Node, Outputs, SeqStamper, forged, make_event, output_keys, routed
 
@@ -89,8 +89,9 @@ class Bus:
         def emit(kind: str, text: str = "", level: str = "info", tick: int | None = None, **data: Any) -> None:
             event = make_event(node_id, kind, text, level, tick, **data)
             self.events.append(event)
-            owner = self.finishers is None or node_id in self.finishers
-            if kind == "run.finished" and self.finished is None and owner:
+            if refused_event(node_id, node_id, kind, self.finishers) is not None:
+                return  # as the runner refuses it to the recorder: a finish from a node not the mission's owner
+            if kind == "run.finished" and self.finished is None:
                 self.finished = event
             self.deliver(f"{keys.EVENTS}/{node_id}", event)
 

@@ -23,8 +23,8 @@ from schemas.base import Message
 from schemas.codec import SchemaError, decode, decode_batch, encode, encode_batch, type_of_encoding
 from schemas.messages import Event, RunInfo
 from stack import keys
-from stack.compose import owned_keys
-from stack.dataflow import foreign_entry
+from stack.compose import finishers, owned_keys
+from stack.dataflow import foreign_entry, refused_event
 from stack.gate import TickGate
 from stack.latency import LoopLatency
 from stack.node import (
@@ -99,6 +99,9 @@ class NodeRunner:
         self._out_keys = output_keys(node)
         # a telemetry batch may carry only its own node's outputs (None: no declared dataflow)
         self._owned = owned_keys(node.ctx.compose) if node.watches_telemetry else None
+        # an event must come from the node whose key it is on, and only the mission's owner ends a run
+        watches_events = any(p.startswith(f"{keys.EVENTS}/") for p in node.watch)
+        self._finishers = finishers(node.ctx.compose) if watches_events else None
         fan_in = [inp for inp in node.inputs if inp.count > 1]
         clocked = mode == "realtime" and not any(inp.trigger for inp in node.inputs)
         # the plant in realtime: how long until every reply to its tick is back
@@ -160,12 +163,21 @@ class NodeRunner:
         except SchemaError as exc:
             self._reject(key, str(exc))
             return
+        if isinstance(msg, Event) and (why := self._forged_event(key, msg)) is not None:
+            self._reject(key, why, kind="input.forged")
+            return
         raw = sample.attachment.to_bytes() if sample.attachment is not None else b""
         seq = SEQ.unpack(raw)[0] if len(raw) == SEQ.size else None
         stamp = sample.timestamp
         wall = stamp.get_time().timestamp() if stamp is not None else None
         with self._watch_lock:  # Zenoh may call back from several threads; observers need not be thread-safe
             self.node.on_message(keys.relative(self.robot, key), msg, seq, wall)
+
+    def _forged_event(self, key: str, msg: Event) -> str | None:
+        rel = keys.relative(self.robot, key)
+        if not rel.startswith(f"{keys.EVENTS}/"):
+            return None
+        return refused_event(rel.rsplit("/", 1)[-1], msg.source, msg.kind, self._finishers)
 
     def _on_telemetry(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -177,7 +189,7 @@ class NodeRunner:
         for why in refused:
             self._reject(key, why)
         source = key.rsplit("/", 1)[-1]
-        mine = self._owned.get(source) if self._owned is not None else None
+        mine = self._owned.get(source, {}) if self._owned is not None else None  # no node: nothing is its own
         forged_entries = []
         with self._watch_lock:
             for rel, seq, wall, msg in entries:

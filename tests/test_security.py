@@ -299,6 +299,9 @@ def test_a_run_finished_from_a_node_that_does_not_own_the_mission_is_refused(tmp
     assert "run finished (ok): drive done" in out, out[-3000:]  # the supervisor's own, at the mission's end
     got = json.loads((run / "summary.json").read_text())
     assert (got["ticks"], got["trajectory_hash"]) == (reference["ticks"], reference["trajectory_hash"])
+    refused = json.loads((run / "stats" / "recorder.json").read_text())["rejected"]
+    assert refused.get("holostep/flat/event/drive.0", 0) > 10, refused  # the recorder's runner: counted, not recorded
+    assert "input.forged" in out and "only supervisor ends the run" in out, out[-3000:]
 
 
 @pytest.mark.slow  # two runs, about 20 s here

@@ -33,16 +33,13 @@ from services.recorder.slip_metrics import wheel_infos
 from services.recorder.summary import RunSummary, dumps, render
 from services.vehicle import load_vehicle
 from stack import keys
-from stack.compose import finishers
-from stack.dataflow import refused_event
-from stack.node import EventBudget, Node, NodeContext
+from stack.node import Node, NodeContext
 
 RECORDING = "recording.rrd"
 DRAIN_QUIET_S = 0.2  # on close, wait until nothing arrived for this long ...
 DRAIN_MAX_S = 1.5  # ... but no longer than this, well inside the runner's 3 s shutdown grace
 
 
-REFUSED_EVENTS = EventBudget(in_full=20)
 ROLE = df.RECORDER  # watches every node's outputs as telemetry; no edge of the flow
 
 
@@ -60,10 +57,8 @@ class Recorder(Node):
         vehicle = load_vehicle(ctx.compose.vehicle)
         self.n = len(vehicle.wheels)
         self.dt = 1.0 / ctx.compose.rates.control_hz
-        self.finishers = finishers(ctx.compose)
         self.realtime = ctx.compose.mode == "realtime"
         self.timing: dict[str, dict[str, int]] = {}  # realtime: each node's missed periods and skipped triggers
-        self.refused_events = 0
         self.summary = RunSummary(self.n, wheel_info=wheel_infos(vehicle), peak_grip_slip=vehicle.friction.peak_slip)
         file = ctx.settings.file
         self.writer = (
@@ -153,12 +148,6 @@ class Recorder(Node):
             self.writer.text(m.tick, m.t, "events", text, "info" if m.phase != "fault" else "error")
 
     def _event(self, key: str, m: Event) -> None:
-        why = refused_event(key.rsplit("/", 1)[-1], m.source, m.kind, self.finishers)
-        if why is not None:  # never in the summary: a forged finish must not make a run a success
-            self.refused_events += 1
-            if REFUSED_EVENTS.allows(self.refused_events):
-                self.writer.text(None, None, "events", f"refused {why}", "warning")
-            return
         self.summary.event(m.kind, m.level, m.source, m.text, m.tick, m.data)
         if m.kind == "node.stopped" and "missed" in m.data:
             self.timing[m.source] = {"missed": int(m.data["missed"]), "skipped": int(m.data.get("skipped", 0))}
