@@ -163,6 +163,41 @@ def cmd_experiment_drawbar(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiment_faceload(args: argparse.Namespace) -> int:
+    import json
+
+    from tqdm import tqdm
+
+    from services.sim.quiet import banner_to_stderr
+    from services.vehicle import load_vehicle
+
+    if _bad_input([], vehicle=args.vehicle):
+        return EXIT_USAGE
+    vehicle = load_vehicle(args.vehicle)
+    with banner_to_stderr():
+        from services.experiment.faceload import HEIGHTS_MM, faceload, plot
+    with tqdm(total=2 * len(HEIGHTS_MM), desc="faceload", unit="climb") as bar:  # on stderr: --json stays clean
+        result = faceload(vehicle, progress=bar.update)
+    if args.plot:
+        plot(result, Path(args.plot))
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{result['vehicle']}: motor limit {result['torque_limit_nm']:.3f} N m, peak mu {result['peak_mu']:.3f}")
+    print("height   grip      lift (N m)  on top (N m)  front slip at lift  highest rise")
+
+    def nm(v: float | None) -> str:
+        return "never" if v is None else f"{v:.2f}"
+
+    for p in result["points"]:
+        slip = "" if p["front_slip_at_lift"] is None else f"{100 * p['front_slip_at_lift']:.0f} %"
+        row = f"{p['height_mm']:>4} mm  {p['grip']:<8} {nm(p['lift_nm']):>10}  {nm(p['top_nm']):>12}  {slip:>18}"
+        print(f"{row}  {p['max_rise_mm']:>9.0f} mm")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
+
+
 def cmd_experiment_calibrate(args: argparse.Namespace) -> int:
     import json
 
@@ -403,6 +438,11 @@ def parser() -> argparse.ArgumentParser:
     drawbar.add_argument("--json", action="store_true", help="one JSON object: curve, face_curve and the checks")
     drawbar.add_argument("--plot", metavar="PNG", help="write the curves, model beside measurement")
     drawbar.set_defaults(func=cmd_experiment_drawbar)
+    face = esub.add_parser("faceload", help="the wheel torque that lifts the leading pair up a step face, per height")
+    face.add_argument("--vehicle", default="compose/vehicles/paper-friction-limited.yaml", help="vehicle file")
+    face.add_argument("--json", action="store_true", help="one JSON object: lift and climb torque per height and grip")
+    face.add_argument("--plot", metavar="PNG", help="write torque against height, with the motor's limit")
+    face.set_defaults(func=cmd_experiment_faceload)
 
     insp = sub.add_parser("inspect", help="summarise a recording (.rrd): slip, c, gaps, faults, hash")
     insp.add_argument("file", help="a run's recording.rrd")
