@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from stack import security
+from stack import live, security
 from stack.compose import ComposeError, load
 from stack.security import SecurityError
 
@@ -32,6 +32,10 @@ def cmd_up(args: argparse.Namespace) -> int:
 
     sets = [*(args.set or []), *(["router.secure=true"] if getattr(args, "secure", False) else [])]
     compose = load(args.file, sets)
+    serve = _live(args)
+    if serve is not None:  # the watchers' settings, checked as any other --set
+        compose = load(args.file, [*sets, *live.sets(compose, serve, args.web)])
+        _watch(args, serve)
     host = getattr(args, "host", None)
     certs = Path(args.certs).resolve() if getattr(args, "certs", None) else None
     hosts.check(compose, host, certs)
@@ -43,6 +47,25 @@ def cmd_up(args: argparse.Namespace) -> int:
         passwords = security.read_passwords(args.credentials_fd, local)
     run_dir = _run_dir(args.run_dir, compose.name)
     return Launcher(compose, run_dir, host=host, certs=certs, passwords=passwords).run()
+
+
+def _live(args: argparse.Namespace) -> str | None:
+    """Where the run is served live (IP:PORT), if --serve, --web or --view asks (`holostep run` has none)."""
+    asked, web, view = getattr(args, "serve", None), getattr(args, "web", None), getattr(args, "view", False)
+    if asked is None and web is None and not view:
+        return None
+    if web == 0:
+        args.web = live.free_port()
+    return live.address(asked or None)
+
+
+def _watch(args: argparse.Namespace, serve: str) -> None:
+    """Say where to watch, and open the viewer for --view."""
+    print(f"holostep: live: rerun --connect {live.url(serve)}", flush=True)
+    if args.web is not None:
+        print(f"holostep: live in a browser: http://127.0.0.1:{args.web}/?url={live.url(serve)}", flush=True)
+    if args.view and live.spawn_viewer(serve) is None:
+        print("holostep: --view: no rerun viewer installed; connect one with the line above", file=sys.stderr)
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
@@ -380,6 +403,18 @@ def parser() -> argparse.ArgumentParser:
         "(a JSON object user -> password, e.g. from a secret store) instead of making fresh ones",
     )
     up.add_argument("--host", help="start only this host's services (compose router.hosts) and meet the others")
+    up.add_argument(
+        "--serve",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="also stream the run live from a gRPC server (IP:PORT or PORT; default loopback, a free port); "
+        "prints the `rerun --connect` line",
+    )
+    up.add_argument(
+        "--web", nargs="?", const=0, type=int, metavar="PORT", help="--serve, and Rerun's web viewer on this port"
+    )
+    up.add_argument("--view", action="store_true", help="--serve on loopback and open a Rerun viewer on it")
     up.add_argument("--certs", help="holostep certs directory: TLS with mTLS between hosts under --secure")
     up.set_defaults(func=cmd_up)
 
@@ -483,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.path.insert(0, os.getcwd())  # compose files name modules of the project they live in, as python -m would
     try:
         return args.func(args)
-    except (ComposeError, SecurityError) as exc:
+    except (ComposeError, SecurityError, live.LiveError) as exc:
         print(f"holostep: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

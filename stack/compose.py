@@ -226,14 +226,14 @@ def finishers(compose: Compose) -> set[str] | None:
     role = dataflow.load_flow(compose.dataflow).finisher
     if role is None:
         return None
-    return {node_id for service, _, node_id in compose.node_ids() if _role(compose, service) == role}
+    return {node_id for service, _, node_id in compose.node_ids() if service_role(compose, service) == role}
 
 
 def owned_keys(compose: Compose) -> dict[str, dict[str, dataflow.Topic] | None] | None:
     """Each node's own output keys from the declared dataflow (what its telemetry may carry); None without one."""
     if compose.dataflow is None:
         return None
-    roles = {name: (_role(compose, name), svc.replicas) for name, svc in compose.services.items()}
+    roles = {name: (service_role(compose, name), svc.replicas) for name, svc in compose.services.items()}
     return dataflow.owned_keys(dataflow.load_flow(compose.dataflow), roles)
 
 
@@ -241,7 +241,7 @@ def process_graph(compose: Compose) -> dataflow.Graph:
     """The loaded set's nodes and edges from its declared dataflow (load has checked both exist)."""
     if compose.dataflow is None:
         raise ComposeError(f"{compose.source}: no dataflow declared (add `dataflow: services.dataflow`)")
-    roles = {name: (_role(compose, name), svc.replicas) for name, svc in compose.services.items()}
+    roles = {name: (service_role(compose, name), svc.replicas) for name, svc in compose.services.items()}
     return dataflow.graph(dataflow.load_flow(compose.dataflow), roles)
 
 
@@ -250,7 +250,7 @@ def role_of(module: ModuleType) -> str | None:
     return getattr(module, "ROLE", None)
 
 
-def _role(compose: Compose, service: str) -> str | None:
+def service_role(compose: Compose, service: str) -> str | None:
     return role_of(importlib.import_module(compose.services[service].module))
 
 

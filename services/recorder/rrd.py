@@ -87,10 +87,26 @@ class Series:
 
 
 class RrdWriter:
-    def __init__(self, path: Path, run: str, vehicle: Vehicle, scene: dict) -> None:
+    """`serve`: (ip, port) of a gRPC server hosted beside the file, for live viewers. It keeps at most
+    `serve_memory` of the stream for late viewers and drops the oldest past that, so a slow or
+    vanished viewer never blocks the recorder and the file gets every row either way."""
+
+    def __init__(
+        self,
+        path: Path,
+        run: str,
+        vehicle: Vehicle,
+        scene: dict,
+        serve: tuple[str, int] | None = None,
+        serve_memory: str = "256MiB",
+    ) -> None:
         self.vehicle = vehicle
         self.rec = rr.RecordingStream("holostep", recording_id=run)
-        self.rec.save(path, default_blueprint=blueprint(len(vehicle.wheels)))
+        sinks: list = [rr.FileSink(path)]
+        if serve is not None:
+            sinks.append(rr.GrpcServerSink(serve[0], serve[1], server_memory_limit=serve_memory))
+        self.rec.set_sinks(*sinks, default_blueprint=blueprint(len(vehicle.wheels)))
+        self.live = sinks[1].uri if serve is not None else None  # what a viewer connects to
         self.series: dict[str, Series] = {}
         self.poses_of: dict[str, Series] = {}
         self.rows = 0
@@ -201,6 +217,7 @@ class NullWriter:
     trials, thousands of them, whose recordings would fill the disk and cost a fifth of the time)."""
 
     wall: float | None = None
+    live: str | None = None
 
     def __getattr__(self, name: str):
         if name in ("link_geometry", "scalar", "poses", "text", "static_text", "flush", "close"):

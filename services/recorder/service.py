@@ -6,13 +6,16 @@ so the launcher can print it and `holostep inspect` can check it against the fil
 
 from __future__ import annotations
 
+import ipaddress
 import json
+import logging
 import math
 import threading
 import time
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+import rerun as rr
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from schemas.base import Message
 from schemas.messages import (
@@ -36,6 +39,7 @@ from stack import keys
 from stack.node import Node, NodeContext
 
 RECORDING = "recording.rrd"
+log = logging.getLogger(__name__)
 DRAIN_QUIET_S = 0.2  # on close, wait until nothing arrived for this long ...
 DRAIN_MAX_S = 1.5  # ... but no longer than this, well inside the runner's 3 s shutdown grace
 
@@ -46,6 +50,34 @@ ROLE = df.RECORDER  # watches every node's outputs as telemetry; no edge of the 
 class Settings(BaseModel):
     model_config = ConfigDict(extra="forbid")
     file: str | None = Field(RECORDING, description="recording file name inside the run dir; null: summary only")
+    serve: str | None = Field(
+        None, description="IP:PORT: also stream the run live from a gRPC server there (`rerun --connect`)"
+    )
+    serve_memory: str = Field("256MiB", description="what the live server keeps for late viewers; oldest dropped")
+    web_port: int | None = Field(None, ge=1, le=65535, description="also serve Rerun's web viewer here (needs serve)")
+
+    @field_validator("serve")
+    @classmethod
+    def _address(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        ip, sep, port = v.rpartition(":")
+        try:
+            ipaddress.ip_address(ip)
+            ok = sep and 1 <= int(port) <= 65535
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{v!r}: expected IP:PORT, e.g. 127.0.0.1:9877")
+        return v
+
+    @model_validator(mode="after")
+    def _web_needs_serve(self) -> Settings:
+        if self.web_port is not None and self.serve is None:
+            raise ValueError("web_port needs serve: the web viewer shows the served stream")
+        if self.serve is not None and self.file is None:
+            raise ValueError("serve needs file: a live stream is of a recorded run")
+        return self
 
 
 class Recorder(Node):
@@ -60,10 +92,18 @@ class Recorder(Node):
         self.realtime = ctx.compose.mode == "realtime"
         self.timing: dict[str, dict[str, int]] = {}  # realtime: each node's missed periods and skipped triggers
         self.summary = RunSummary(self.n, wheel_info=wheel_infos(vehicle), peak_grip_slip=vehicle.friction.peak_slip)
-        file = ctx.settings.file
+        s = ctx.settings
+        serve = (s.serve.rpartition(":")[0], int(s.serve.rpartition(":")[2])) if s.serve else None
         self.writer = (
-            RrdWriter(ctx.run_dir / file, ctx.run_dir.name, vehicle, ctx.compose.scene) if file else NullWriter()
+            RrdWriter(ctx.run_dir / s.file, ctx.run_dir.name, vehicle, ctx.compose.scene, serve, s.serve_memory)
+            if s.file
+            else NullWriter()
         )
+        if self.writer.live is not None:
+            log.info("live: rerun --connect %s", self.writer.live)
+            if s.web_port is not None:
+                rr.serve_web_viewer(web_port=s.web_port, open_browser=False, connect_to=self.writer.live)
+                log.info("live in a browser: http://127.0.0.1:%d/?url=%s", s.web_port, self.writer.live)
         self.link_names: list[str] | None = None
         self.counts: dict[str, int] = {}
         self.next_seq: dict[str, int] = {}

@@ -1,0 +1,86 @@
+"""`holostep up --serve / --web / --view`: a run watched live while it is recorded.
+
+The stream is served by the set's watcher services (the dataflow's `watchers`: they see every
+node's outputs), which take `serve: IP:PORT` and `web_port` settings; the stack only picks the
+address and says where to connect. It binds to loopback unless the operator names an address: a
+served stream carries the whole run to whoever connects, and has no login (docs/telemetry.md says
+how to reach it from another machine over SSH).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+from stack import dataflow
+from stack.compose import Compose, service_role
+
+LOOPBACK = "127.0.0.1"
+
+
+class LiveError(Exception):
+    """A --serve/--web/--view the set cannot do: exit 2."""
+
+
+def free_port(ip: str = LOOPBACK) -> int:
+    with socket.socket() as s:
+        s.bind((ip, 0))
+        return s.getsockname()[1]
+
+
+def address(arg: str | None) -> str:
+    """`IP:PORT`, `PORT` or nothing (loopback, a free port) as `IP:PORT`."""
+    if not arg:
+        return f"{LOOPBACK}:{free_port()}"
+    ip, sep, port = arg.rpartition(":") if ":" in arg else (LOOPBACK, ":", arg)
+    try:
+        ipaddress.ip_address(ip)
+        if not 1 <= int(port) <= 65535:
+            raise ValueError
+    except ValueError:
+        raise LiveError(f"--serve {arg}: expected IP:PORT or PORT, e.g. 127.0.0.1:9877") from None
+    return f"{ip}:{port}"
+
+
+def watchers(compose: Compose) -> list[str]:
+    """The services that can serve the stream: those whose role the dataflow declares a watcher."""
+    if compose.dataflow is None:
+        return []
+    roles = set(dataflow.load_flow(compose.dataflow).watchers)
+    return [name for name in compose.services if service_role(compose, name) in roles]
+
+
+def sets(compose: Compose, serve: str | None, web: int | None) -> list[str]:
+    """The `--set`s that make the watchers serve at `serve` (and the web viewer on `web`)."""
+    names = watchers(compose)
+    if not names:
+        raise LiveError(f"{compose.source}: no service records the run (no watcher in its dataflow) to serve it live")
+    out = []
+    for name in names:
+        out.append(f"{name}.serve={serve}")
+        if web is not None:
+            out.append(f"{name}.web_port={web}")
+    return out
+
+
+def url(serve: str) -> str:
+    return f"rerun+http://{serve}/proxy"
+
+
+def spawn_viewer(serve: str) -> subprocess.Popen | None:
+    """A Rerun viewer connected to the served stream; it retries until the recorder serves. It
+    outlives the run on purpose (a person is looking at it). None if no viewer is installed."""
+    exe = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
+    if exe is None:
+        return None
+    return subprocess.Popen(
+        [exe, "--connect", url(serve)],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )

@@ -1,0 +1,110 @@
+"""Watching a run live: `holostep up --serve` streams it from a gRPC server in the recorder while the
+file is written. A real Rerun client (the `rerun` CLI, saving what it hears) connects mid-run and
+is killed mid-run; what it got, and the run's own file, are read back."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import rerun.chunk as rc
+import rerun_cli
+
+from tests.conftest import holostep, start_holostep, wait_for_line
+
+# the binary itself, not the `rerun` entry point, which runs it as a child: a kill must reach the client
+RERUN = str(Path(rerun_cli.__file__).parent / "rerun")
+FLAT = "compose/flat.yaml"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def rows(path: Path, last_tick: int | None = None) -> Counter:
+    """Rows per entity of a recording (a live client's file may lack its footer), up to a tick."""
+    out: Counter = Counter()
+    for chunk in rc.RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        if last_tick is not None and "tick" in batch.schema.names:
+            out[str(chunk.entity_path)] += sum(t is None or t <= last_tick for t in batch.column("tick").to_pylist())
+        else:
+            out[str(chunk.entity_path)] += batch.num_rows
+    return out
+
+
+@pytest.mark.slow  # a 6 s realtime run
+def test_a_served_run_reaches_a_client_before_it_ends_and_a_killed_client_costs_the_file_nothing(tmp_path, reap):
+    port = free_port()
+    run = tmp_path / "run"
+    proc = start_holostep(
+        "up", FLAT, "--set", "mode=realtime", "--set", "supervisor.duration_s=6", "--serve", f"127.0.0.1:{port}",
+        "--run-dir", str(run),
+    )  # fmt: skip
+    reap.append(proc)
+    said = wait_for_line(proc, "run started")
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    assert any(f"rerun --connect {url}" in line for line in said), said  # printed at start
+    heard = tmp_path / "client.rrd"
+    client = subprocess.Popen(
+        [RERUN, url, "--save", str(heard), "--port", str(free_port())],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    reap.append(client)
+    time.sleep(2.5)  # mid-run: the run goes on for 6 s of wall time
+    still_running = proc.poll() is None
+    client.send_signal(signal.SIGKILL)  # a viewer that vanishes mid-run
+    client.wait(timeout=10)
+    out, _ = proc.communicate(timeout=120)
+    assert still_running and proc.returncode == 0, out[-3000:]
+    got, full = rows(heard), rows(run / "recording.rrd")
+    slip = [e for e in got if e.startswith("/wheels/") and e.endswith("/slip")]
+    vehicle = [e for e in got if e.startswith("/world/") and e in full]
+    assert len(slip) == 7 and all(0 < got[e] < full[e] for e in slip), {e: (got[e], full[e]) for e in slip}
+    assert vehicle and any(got[e] > 1 for e in vehicle), vehicle  # the 3D vehicle, moving
+    checked = subprocess.run([RERUN, "rrd", "verify", str(run / "recording.rrd")], capture_output=True, text=True)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["gaps"] == 0 and summary["finished"], summary
+
+
+def test_a_served_run_records_what_an_unserved_one_does(tmp_path):
+    """Lockstep, so the two runs are the same run: the file's entities, counts and hash must be too."""
+    args = ["up", FLAT, "--set", "supervisor.duration_s=0.5"]
+    plain = holostep(*args, "--run-dir", str(tmp_path / "plain"))
+    served = holostep(*args, "--serve", "--run-dir", str(tmp_path / "served"))
+    assert plain.returncode == 0 and served.returncode == 0, served.stdout[-2000:] + served.stderr[-2000:]
+    assert "holostep: live: rerun --connect rerun+http://127.0.0.1:" in served.stdout
+    files = [tmp_path / d / "recording.rrd" for d in ("plain", "served")]
+    inspected = [json.loads(holostep("inspect", str(f), "--json").stdout) for f in files]
+    for key in ("trajectory_hash", "ticks", "gaps"):
+        assert inspected[0][key] == inspected[1][key], key
+    # the same entities and rows over the run's ticks; after its end the plant goes on for a few
+    # ticks while the set stops in order, as many in one run as in another (202 or 205 wheel states)
+    last = inspected[0]["ticks"] - 1
+    a, b = rows(files[0], last), rows(files[1], last)
+    assert a == b, {e: (a[e], b[e]) for e in set(a) | set(b) if a[e] != b[e]}
+    assert set(inspected[0]["messages"]) == set(inspected[1]["messages"])
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--serve", "nowhere:x"], "--serve nowhere:x: expected IP:PORT or PORT"),
+        (["--serve", "127.0.0.1:99999"], "--serve 127.0.0.1:99999: expected IP:PORT or PORT"),
+        (["--serve", "--set", "recorder.file=null"], "serve needs file"),
+    ],
+)
+def test_a_live_stream_it_cannot_serve_is_one_line_exit_2(args, says, tmp_path):
+    res = holostep("up", FLAT, *args, "--run-dir", str(tmp_path))
+    assert res.returncode == 2, res.stdout[-1000:] + res.stderr[-1000:]
+    assert says in res.stderr, res.stderr
