@@ -89,11 +89,14 @@ def test_a_served_run_records_what_an_unserved_one_does(tmp_path):
     for key in ("trajectory_hash", "ticks", "gaps"):
         assert inspected[0][key] == inspected[1][key], key
     # the same entities and rows over the run's ticks; after its end the plant goes on for a few
-    # ticks while the set stops in order, as many in one run as in another (202 or 205 wheel states)
+    # ticks while the set stops in order, as many in one run as in another (202 or 205 wheel states).
+    # Events are the host's as much as the run's (a lockstep re-send on a loaded host is one more:
+    # 16 against 17, seen in CI), so they are left out.
     last = inspected[0]["ticks"] - 1
-    a, b = rows(files[0], last), rows(files[1], last)
+    a, b = (Counter({e: n for e, n in rows(f, last).items() if e != "/events"}) for f in files)
     assert a == b, {e: (a[e], b[e]) for e in set(a) | set(b) if a[e] != b[e]}
-    assert set(inspected[0]["messages"]) == set(inspected[1]["messages"])
+    keys = [{k for k in inspected[i]["messages"] if not k.startswith("event/")} for i in (0, 1)]
+    assert keys[0] == keys[1], keys
 
 
 @pytest.mark.parametrize(
