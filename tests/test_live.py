@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import time
 from collections import Counter
@@ -16,17 +15,12 @@ import pytest
 import rerun.chunk as rc
 import rerun_cli
 
+from stack.live import free_port
 from tests.conftest import holostep, start_holostep, wait_for_line
 
 # the binary itself, not the `rerun` entry point, which runs it as a child: a kill must reach the client
 RERUN = str(Path(rerun_cli.__file__).parent / "rerun")
 FLAT = "compose/flat.yaml"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def rows(path: Path, last_tick: int | None = None) -> Counter:
@@ -92,7 +86,7 @@ def test_a_served_run_records_what_an_unserved_one_does(tmp_path):
     # ticks while the set stops in order, as many in one run as in another (202 or 205 wheel states).
     # Events are the host's as much as the run's (a lockstep re-send on a loaded host is one more:
     # 16 against 17, seen in CI), so they are left out.
-    last = inspected[0]["ticks"] - 1
+    last = inspected[0]["ticks"] - 2  # the last tick's estimate may come after the recorder closes (201 or 200)
     a, b = (Counter({e: n for e, n in rows(f, last).items() if e != "/events"}) for f in files)
     assert a == b, {e: (a[e], b[e]) for e in set(a) | set(b) if a[e] != b[e]}
     keys = [{k for k in inspected[i]["messages"] if not k.startswith("event/")} for i in (0, 1)]
