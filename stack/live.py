@@ -32,18 +32,25 @@ def free_port(ip: str = LOOPBACK) -> int:
         return s.getsockname()[1]
 
 
+def split_address(text: str) -> tuple[str, int]:
+    """`IP:PORT` as (ip, port); ValueError for anything else."""
+    ip, _, port = text.rpartition(":")
+    ipaddress.ip_address(ip)
+    if not 1 <= int(port) <= 65535:
+        raise ValueError(f"port {port} out of range")
+    return ip, int(port)
+
+
 def address(arg: str | None) -> str:
     """`IP:PORT`, `PORT` or nothing (loopback, a free port) as `IP:PORT`."""
     if not arg:
         return f"{LOOPBACK}:{free_port()}"
-    ip, sep, port = arg.rpartition(":") if ":" in arg else (LOOPBACK, ":", arg)
+    text = arg if ":" in arg else f"{LOOPBACK}:{arg}"
     try:
-        ipaddress.ip_address(ip)
-        if not 1 <= int(port) <= 65535:
-            raise ValueError
+        split_address(text)
     except ValueError:
         raise LiveError(f"--serve {arg}: expected IP:PORT or PORT, e.g. 127.0.0.1:9877") from None
-    return f"{ip}:{port}"
+    return text
 
 
 def watchers(compose: Compose) -> list[str]:

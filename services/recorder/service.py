@@ -6,7 +6,6 @@ so the launcher can print it and `holostep inspect` can check it against the fil
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import logging
 import math
@@ -36,6 +35,7 @@ from services.recorder.slip_metrics import wheel_infos
 from services.recorder.summary import RunSummary, dumps, render
 from services.vehicle import load_vehicle
 from stack import keys
+from stack.live import split_address
 from stack.node import Node, NodeContext
 
 RECORDING = "recording.rrd"
@@ -61,14 +61,10 @@ class Settings(BaseModel):
     def _address(cls, v: str | None) -> str | None:
         if v is None:
             return v
-        ip, sep, port = v.rpartition(":")
         try:
-            ipaddress.ip_address(ip)
-            ok = sep and 1 <= int(port) <= 65535
+            split_address(v)
         except ValueError:
-            ok = False
-        if not ok:
-            raise ValueError(f"{v!r}: expected IP:PORT, e.g. 127.0.0.1:9877")
+            raise ValueError(f"{v!r}: expected IP:PORT, e.g. 127.0.0.1:9877") from None
         return v
 
     @model_validator(mode="after")
@@ -93,7 +89,7 @@ class Recorder(Node):
         self.timing: dict[str, dict[str, int]] = {}  # realtime: each node's missed periods and skipped triggers
         self.summary = RunSummary(self.n, wheel_info=wheel_infos(vehicle), peak_grip_slip=vehicle.friction.peak_slip)
         s = ctx.settings
-        serve = (s.serve.rpartition(":")[0], int(s.serve.rpartition(":")[2])) if s.serve else None
+        serve = split_address(s.serve) if s.serve else None
         self.writer = (
             RrdWriter(ctx.run_dir / s.file, ctx.run_dir.name, vehicle, ctx.compose.scene, serve, s.serve_memory)
             if s.file
