@@ -67,6 +67,23 @@ def test_stale_inputs_mean_zero_torque(tmp_path, missing):
 
 
 @pytest.mark.parametrize("missing", ["state", "ref"])
+def test_a_stale_tick_holds_the_loop_instead_of_restarting_it(tmp_path, missing):
+    """Late inputs on a busy host are a tick of zero torque; a loop reset there took tens of ticks of
+    integral rebuild to track again (a free wheel in CI: 13.6 % median error)."""
+    held, steady = agent(tmp_path), agent(tmp_path)
+    for k in range(1, 6):
+        held.step(k, inputs(omega=0.0, tick=k))
+        steady.step(k, inputs(omega=0.0, tick=k))
+    data = inputs(omega=0.0, tick=6)
+    data[missing] = None
+    assert held.step(6, data)["command"].torque == 0.0
+    after = held.step(7, inputs(omega=0.0, tick=7))["command"].torque
+    assert after == pytest.approx(steady.step(6, inputs(omega=0.0, tick=6))["command"].torque)
+    restarted = agent(tmp_path).step(1, inputs(omega=0.0, tick=1))["command"].torque
+    assert after > restarted
+
+
+@pytest.mark.parametrize("missing", ["state", "ref"])
 def test_a_message_without_this_wheel_means_zero_torque(tmp_path, missing):
     a = agent(tmp_path)
     data = inputs(omega=-20.0, v_ref=0.0, tick=6)

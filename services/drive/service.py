@@ -74,7 +74,9 @@ class DriveAgent(Node):
         ref: WheelReferences | None = inputs["ref"]
         v_ref = self._mine(ref, "v_ref")
         if omega is None or (v_ref is None and tick > 0):
-            return self._zero(tick, omega)  # deadman: stale inputs in realtime, or none for this wheel
+            # deadman: stale inputs in realtime, or none for this wheel; the loop's state is held, so a
+            # late tick costs that tick's torque, not the integral's rebuild (docs/estimator.md)
+            return self._zero(tick, omega, reset=False)
         if ref is not None and ref.torque_off:
             return self._zero(tick, omega)  # safe stop: the torque off, as the supervisor's fault asks
         v = self.radius * omega
@@ -102,10 +104,11 @@ class DriveAgent(Node):
         values = getattr(msg, field) if msg is not None else None
         return values[self.wheel] if values is not None and self.wheel < len(values) else None
 
-    def _zero(self, tick: int, omega: float | None) -> dict[str, Any]:
-        self.controller.reset()
-        if self.cap is not None:
-            self.cap.reset()
+    def _zero(self, tick: int, omega: float | None, reset: bool = True) -> dict[str, Any]:
+        if reset:
+            self.controller.reset()
+            if self.cap is not None:
+                self.cap.reset()
         v = self.radius * omega if omega is not None else 0.0
         return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=0.0, v_ref=0.0, v=v, tau=0.0)}
 
