@@ -174,16 +174,20 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
         raise ComposeError(f"{path}: expected a mapping at the top level")
     for assignment in sets:
         apply_set(raw, assignment)
+    problems: list[str] = []  # every part is checked, so one run of the command shows every mistake
+    raw = {**raw, "source": str(path.resolve())}
+    valid = True
     try:
-        compose = Compose.model_validate({**raw, "source": str(path.resolve())})
+        compose: Compose | None = Compose.model_validate(raw)
     except pydantic.ValidationError as exc:
-        raise ComposeError("\n".join(f"{path}: {line}" for line in describe_all(exc))) from None
-    if compose.vehicle is not None:
+        problems += [f"{path}: {line}" for line in describe_all(exc)]
+        compose, valid = _without_mistakes(raw, exc), False
+    if compose is not None and compose.vehicle is not None:
         vehicle = (path.parent / compose.vehicle).resolve()
         compose = compose.model_copy(update={"vehicle": str(vehicle)})
-    problems: list[str] = []  # every service is checked, so one run of the command shows every mistake
+    services = compose.services if compose is not None else {}
     roles: dict[str, tuple[str | None, int]] = {}
-    for name, svc in compose.services.items():
+    for name, svc in services.items():
         try:
             module = service_module(path, name, svc)
         except ComposeError as exc:
@@ -193,19 +197,36 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
         try:
             module.Settings.model_validate(svc.settings)
         except pydantic.ValidationError as exc:
-            problems += [f"{path}: services.{name}.settings.{line}" for line in describe_all(exc)]
+            problems += [f"{path}: services.{name}.settings.{line}" for line in describe_all(exc, module.Settings)]
             continue  # a module's check may take its settings as valid
         check = getattr(module, "check", None)
-        if check is not None:
+        if check is not None and compose is not None:
             try:
                 check(compose)
             except ValueError as exc:
                 problems += [f"{path}: {line}" for line in str(exc).splitlines()]
-    if compose.dataflow is not None and len(roles) == len(compose.services):
+    if compose is not None and compose.dataflow is not None and len(roles) == len(compose.services):
         problems += [f"{path}: {line}" for line in flow_problems(compose.dataflow, roles)]
     if problems:
         raise ComposeError("\n".join(dict.fromkeys(problems)))  # a check two services share says it once
+    assert valid and compose is not None  # no problems: the file validated
     return compose
+
+
+def _without_mistakes(raw: dict[str, Any], exc: pydantic.ValidationError) -> Compose | None:
+    """The file with its wrong top-level fields at their defaults and its malformed services left out,
+    so the services' settings and checks still run and every mistake is listed at once; None if
+    even that does not validate. Never returned as the loaded file."""
+    locs = [err["loc"] for err in exc.errors() if err["loc"]]
+    wrong = {loc[0] for loc in locs} - {"services", "source"}
+    bad_services = {loc[1] for loc in locs if loc[0] == "services" and len(loc) > 1}
+    trimmed = {k: v for k, v in raw.items() if k not in wrong}
+    if isinstance(raw.get("services"), dict):
+        trimmed["services"] = {n: e for n, e in raw["services"].items() if n not in bad_services}
+    try:
+        return Compose.model_validate(trimmed)
+    except pydantic.ValidationError:
+        return None
 
 
 def flow_problems(module: str, roles: dict[str, tuple[str | None, int]]) -> list[str]:
@@ -279,17 +300,18 @@ def service_module(path: Path, name: str, svc: Service) -> ModuleType:
     return module
 
 
-def describe_all(exc: pydantic.ValidationError) -> list[str]:
-    """Every error as `field.path: what is wrong (given: value)`."""
-    return [_describe(exc, err) for err in exc.errors()]
+def describe_all(exc: pydantic.ValidationError, model: type[BaseModel] | None = None) -> list[str]:
+    """Every error as `field.path: what is wrong (given: value)`; with the model that was validated,
+    an unknown field also lists the allowed ones."""
+    return [_describe(err, model or (Compose if exc.title == "Compose" else None)) for err in exc.errors()]
 
 
-def _describe(exc: pydantic.ValidationError, err: Any) -> str:
+def _describe(err: Any, model: type[BaseModel] | None) -> str:
     loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         msg = "unknown field"
-        parent = _model_at(exc, err["loc"][:-1])
+        parent = _model_at(model, err["loc"][:-1]) if model is not None else None
         if parent is not None:
             msg += f"; allowed: {', '.join(parent.model_fields)}"
     elif "input" in err and err["type"] != "missing" and not isinstance(err["input"], dict):
@@ -297,11 +319,8 @@ def _describe(exc: pydantic.ValidationError, err: Any) -> str:
     return f"{loc}: {msg}"
 
 
-def _model_at(exc: pydantic.ValidationError, loc: tuple) -> type[BaseModel] | None:
+def _model_at(model: type[BaseModel], loc: tuple) -> type[BaseModel] | None:
     """The model that owns `loc`, to list the allowed fields beside an unknown one."""
-    if exc.title != "Compose":
-        return None
-    model: type[BaseModel] = Compose
     parts = list(loc)
     while parts:
         part = parts.pop(0)

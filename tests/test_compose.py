@@ -75,3 +75,27 @@ def test_service_settings_are_validated_by_the_service():
 def test_bad_set_is_a_compose_error(bad):
     with pytest.raises(ComposeError):
         load(TOY, [bad])
+
+
+def test_a_file_with_several_mistakes_lists_every_one_in_one_go(tmp_path):
+    """A wrong top-level field does not hide the scene's or the services' mistakes: a person fixes
+    the file once, not once per run of the command."""
+    text = Path("compose/step125.yaml").read_text()
+    for old, new in [
+        ("mode: lockstep", "mode: lockstp"),
+        ("control_hz: 200", "control_hz: -5"),
+        ("step_height: 0.125", "step_height: tall"),
+        ("method: proposed", "method: propsed, colour: blue"),
+        ("speed: 0.25", "speed: fast"),
+        ("vehicle: vehicles/default.yaml", f"vehicle: {Path('compose/vehicles/default.yaml').resolve()}"),
+    ]:
+        assert old in text
+        text = text.replace(old, new)
+    res = holostep("up", str(_write(tmp_path, text)), "--run-dir", str(tmp_path / "run"))
+    assert res.returncode == 2 and "Traceback" not in res.stderr + res.stdout
+    lines = res.stderr.strip().splitlines()
+    for field in ("mode", "rates.control_hz", "scene.step_height", "services.estimator.settings.method",
+                  "services.estimator.settings.colour", "services.supervisor.settings.speed"):  # fmt: skip
+        assert sum(f": {field}: " in line for line in lines) == 1, (field, lines)
+    assert len(lines) == 6, lines
+    assert "allowed: method," in next(line for line in lines if "colour" in line)

@@ -33,7 +33,7 @@ def check(compose) -> None:
     try:
         Scene.model_validate(compose.scene)
     except pydantic.ValidationError as exc:
-        problems += [f"scene.{line}" for line in describe_all(exc)]
+        problems += [f"scene.{line}" for line in describe_all(exc, Scene)]
     physics, control = compose.rates.physics_hz, compose.rates.control_hz
     if physics % control:
         problems.append(f"rates: physics_hz ({physics:g}) must be a multiple of control_hz ({control:g})")
