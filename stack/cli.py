@@ -371,6 +371,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     if args.view:
         viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
         subprocess.Popen([viewer, str(path)], start_new_session=True)
+    if args.serve is not None or args.web is not None:  # --view here opens the file itself
+        return live.serve_file(path, _live(args), args.web)
     return 0
 
 
@@ -484,6 +486,17 @@ def parser() -> argparse.ArgumentParser:
     insp.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     insp.add_argument("--plot", metavar="DIR", help="write PNG figures like the paper's Fig. 3 and 4")
     insp.add_argument("--view", action="store_true", help="open the recording in the Rerun viewer")
+    insp.add_argument(
+        "--serve",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="serve the recording from a gRPC server until Ctrl-C (IP:PORT or PORT; default loopback, a free "
+        "port), as `holostep up --serve` serves a run",
+    )
+    insp.add_argument(
+        "--web", nargs="?", const=0, type=int, metavar="PORT", help="--serve, and Rerun's web viewer on this port"
+    )
     insp.set_defaults(func=cmd_inspect)
 
     certs_p = sub.add_parser("certs", help="a CA and a certificate per host, for --secure links between hosts")

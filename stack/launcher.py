@@ -7,7 +7,6 @@ launcher takes them down, and every normal or abnormal end stops them by PID.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import json
 import os
 import signal
@@ -25,6 +24,7 @@ import zenoh
 from schemas.codec import SchemaError, decode, encode
 from schemas.messages import Event, RunInfo
 from stack import hosts, keys, security
+from stack.children import die_with_parent
 from stack.compose import Compose, finishers
 from stack.dataflow import refused_event
 from stack.node import EventBudget, make_event
@@ -51,8 +51,7 @@ def echo_line(line: str) -> None:
 
 def _die_with_parent() -> None:
     """Runs in the child before exec: SIGTERM when the launcher dies, however it dies."""
-    libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    die_with_parent()
     os.setpgid(0, 0)  # own process group: a terminal's Ctrl-C reaches the launcher, which stops us in order
 
 

@@ -10,13 +10,17 @@ how to reach it from another machine over SSH).
 from __future__ import annotations
 
 import ipaddress
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from stack import dataflow
+from stack.children import die_with_parent
 from stack.compose import Compose, service_role
 
 LOOPBACK = "127.0.0.1"
@@ -91,3 +95,59 @@ def spawn_viewer(serve: str) -> subprocess.Popen | None:
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
+
+
+def serve_file(path: Path, serve: str, web: int | None) -> int:
+    """`holostep inspect FILE --serve/--web`: a finished recording served as a live run is, by Rerun's
+    own CLI, until Ctrl-C or SIGTERM; the server is stopped by its PID either way. Its exit code."""
+    ip, port = split_address(serve)
+    cmd = [_rerun_binary(), str(path), "--bind", ip, "--port", str(port)]
+    # --web-viewer hosts the gRPC server too; with --serve-grpc beside it, rerun serves no web page
+    cmd += ["--serve-grpc"] if web is None else ["--web-viewer", "--web-viewer-port", str(web)]
+    env = {**os.environ, "RUST_LOG": "warn"}  # its own errors (a port in use) still reach the terminal
+    server = subprocess.Popen(
+        cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env, preexec_fn=die_with_parent
+    )
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        while not (_listening(ip, port) and (web is None or _listening(ip, web))):
+            if server.poll() is not None:
+                print(f"holostep: rerun could not serve {path} at {serve} (exit {server.returncode})", file=sys.stderr)
+                return 1
+            time.sleep(0.05)
+        print(f"holostep: serving {path} until Ctrl-C", flush=True)
+        print(f"holostep: live: rerun --connect {url(serve)}", flush=True)
+        if web is not None:
+            print(f"holostep: live in a browser: http://{LOOPBACK}:{web}/?url={url(serve)}", flush=True)
+        return server.wait()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if server.poll() is None:
+            server.terminate()
+            try:
+                server.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                server.kill()
+                server.wait()
+
+
+def _interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _listening(ip: str, port: int) -> bool:
+    try:
+        with socket.create_connection((ip, port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def _rerun_binary() -> str:
+    """The viewer binary itself, not the `rerun` entry point that runs it as a child, so a stop by
+    PID reaches the server."""
+    import rerun_cli
+
+    return str(Path(rerun_cli.__file__).parent / "rerun")

@@ -4,10 +4,13 @@ is killed mid-run; what it got, and the run's own file, are read back."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
+import socket
 import subprocess
 import time
+import urllib.request
 from collections import Counter
 from pathlib import Path
 
@@ -105,3 +108,44 @@ def test_a_live_stream_it_cannot_serve_is_one_line_exit_2(args, says, tmp_path):
     res = holostep("up", FLAT, *args, "--run-dir", str(tmp_path))
     assert res.returncode == 2, res.stdout[-1000:] + res.stderr[-1000:]
     assert says in res.stderr, res.stderr
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def test_inspect_serves_a_finished_recording_in_full_until_it_is_stopped(tmp_path, reap):
+    """`holostep inspect FILE --web`: the recording's every row reaches a client of the gRPC server,
+    the web viewer's page is served, and a SIGTERM to holostep stops the server with it."""
+    run = tmp_path / "run"
+    res = holostep("up", FLAT, "--set", "supervisor.duration_s=0.5", "--run-dir", str(run))
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    grpc, web = free_port(), free_port()
+    proc = start_holostep("inspect", str(run / "recording.rrd"), "--serve", str(grpc), "--web", str(web))
+    reap.append(proc)
+    said = wait_for_line(proc, "live in a browser")
+    url = f"rerun+http://127.0.0.1:{grpc}/proxy"
+    assert any(f"rerun --connect {url}" in line for line in said), said
+    with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=30) as page:
+        assert page.status == 200
+    heard = tmp_path / "client.rrd"
+    client = subprocess.Popen(
+        [RERUN, url, "--save", str(heard), "--port", str(free_port())],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    reap.append(client)
+    full = rows(run / "recording.rrd")
+    got: Counter = Counter()
+    deadline = time.monotonic() + 120  # a count to wait on, with a bound so a broken server fails
+    while got != full and time.monotonic() < deadline and client.poll() is None:
+        time.sleep(0.2)
+        with contextlib.suppress(Exception):  # the client may be mid-write
+            got = rows(heard)
+    client.kill()
+    client.wait(timeout=10)
+    assert got == full, {e: (got[e], full[e]) for e in set(got) | set(full) if got[e] != full[e]}
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) == 0
+    assert not _listening(grpc) and not _listening(web)  # the server went with it
