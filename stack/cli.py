@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from stack import live, security
+from stack import live, privileges, security
 from stack.compose import ComposeError, load
 from stack.security import SecurityError
 
@@ -46,6 +46,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         local = [n for s, _, n in compose.node_ids() if host is None or compose.services[s].host == host]
         passwords = security.read_passwords(args.credentials_fd, local)
     run_dir = _run_dir(args.run_dir, compose.name)
+    privileges.check(compose, host, run_dir)
     return Launcher(compose, run_dir, host=host, certs=certs, passwords=passwords).run()
 
 

@@ -39,6 +39,9 @@ class Service(Strict):
     settings: dict[str, Any] = Field(default_factory=dict)
     restart: Restart = Field(default_factory=Restart)
     host: str = "local"
+    user: str | None = Field(
+        None, description="OS user its processes run as (holostep up as root); default: the launcher's"
+    )
 
 
 class Router(Strict):

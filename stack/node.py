@@ -108,6 +108,7 @@ class Node:
     watch: tuple[str, ...] = ()  # key patterns to observe as they come: events, operator keys
     watches_telemetry: bool = False  # also observe every node's outputs (on Zenoh: in batches)
     watches_liveliness: bool = False  # get on_liveliness for every node of the run
+    writes: tuple[Path, ...] = ()  # files it writes once running: handed to its OS user (stack.privileges)
 
     def __init__(self, ctx: NodeContext) -> None:
         self.ctx = ctx

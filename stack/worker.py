@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from stack import keys, logs, security
+from stack import keys, logs, privileges, security
 from stack.compose import Compose, build_node
 from stack.node import NodeStartError
 from stack.runner import NodeRunner, runner_for
@@ -37,8 +37,13 @@ def write_stats(run_dir: Path, runner: NodeRunner) -> None:
     }
     if runner.loop is not None:
         data["loop_latency"] = runner.loop.summary()
-    (run_dir / "stats").mkdir(exist_ok=True)
-    (run_dir / "stats" / f"{runner.node_id}.json").write_text(json.dumps(data, indent=2) + "\n")
+    path = stats_path(run_dir, runner.node_id)
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def stats_path(run_dir: Path, node_id: str) -> Path:
+    return run_dir / "stats" / f"{node_id}.json"
 
 
 def _router_endpoints(run_dir: Path, timeout_s: float) -> list[str]:
@@ -72,6 +77,9 @@ def main(argv: list[str]) -> int:
             log.error("cannot start: a --secure run hands each worker its password; none was given")
             return 1
         extra = security.client_config(node.ctx.node_id, password)
+    user = compose.services[service].user
+    if user is not None:  # before the session opens: no message is ever heard as root
+        privileges.become(user, [stats_path(run_dir, node.ctx.node_id), *node.writes])
     endpoints = _router_endpoints(run_dir, compose.timeouts.ready_s)
     session = open_node(compose.router.session, endpoints, compose.router.multicast, extra, compose.timeouts.lease_ms)
     runner = runner_for(compose.mode)(

@@ -95,6 +95,8 @@ class Recorder(Node):
             if s.file
             else NullWriter()
         )
+        summaries = (ctx.run_dir / "summary.json", ctx.run_dir / "summary.txt")
+        self.writes = (*((ctx.run_dir / s.file,) if s.file else ()), *summaries)
         if self.writer.live is not None:
             log.info("live: rerun --connect %s", self.writer.live)
             if s.web_port is not None:
