@@ -18,7 +18,8 @@ import pytest
 import rerun.chunk as rc
 import rerun_cli
 
-from stack.live import free_port
+from stack.compose import load
+from stack.live import free_port, sets
 from tests.conftest import holostep, start_holostep, wait_for_line
 
 # the binary itself, not the `rerun` entry point, which runs it as a child: a kill must reach the client
@@ -149,3 +150,13 @@ def test_inspect_serves_a_finished_recording_in_full_until_it_is_stopped(tmp_pat
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=30) == 0
     assert not _listening(grpc) and not _listening(web)  # the server went with it
+
+
+@pytest.mark.parametrize("path", sorted(str(p) for p in Path("compose").glob("*.yaml")))
+def test_every_shipped_set_can_be_served_live_and_the_settings_validate(path):
+    """The hardware sets too: their recorder is the same service, so --serve/--web reach it."""
+    compose = load(path)
+    asked = sets(compose, "127.0.0.1:9877", 9090)
+    assert asked == ["recorder.serve=127.0.0.1:9877", "recorder.web_port=9090"], asked
+    served = load(path, asked)
+    assert served.services["recorder"].settings["serve"] == "127.0.0.1:9877"
