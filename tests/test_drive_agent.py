@@ -83,6 +83,16 @@ def test_a_stale_tick_holds_the_loop_instead_of_restarting_it(tmp_path, missing)
     assert after > restarted
 
 
+def test_a_gap_longer_than_a_stall_restarts_the_loop(tmp_path):
+    """Held state is for a late tick or two; after HOLD_S without fresh inputs it is stale itself."""
+    held = agent(tmp_path)
+    for k in range(1, 6):
+        held.step(k, inputs(omega=0.0, tick=k))
+    later = 6 + held.hold_ticks + 1
+    after = held.step(later, inputs(omega=0.0, tick=later))["command"].torque
+    assert after == pytest.approx(agent(tmp_path).step(1, inputs(omega=0.0, tick=1))["command"].torque)
+
+
 @pytest.mark.parametrize("missing", ["state", "ref"])
 def test_a_message_without_this_wheel_means_zero_torque(tmp_path, missing):
     a = agent(tmp_path)

@@ -85,3 +85,16 @@ def test_a_non_finite_input_gives_zero_and_keeps_the_observer():
 def test_bad_wheel_figures_are_refused():
     with pytest.raises(ValueError, match="mass"):
         TransmissibleTorque(MtteSettings(), J, 0.0, R, DT)
+
+
+def test_a_held_tick_keeps_the_force_and_measures_from_the_zero_torque_it_had():
+    """The drive's deadman applied nothing for a tick: the observer must not read the wheel's
+    coasting as a tyre force against the torque it applied before."""
+    held = TransmissibleTorque(MtteSettings(), J, M, R, DT)
+    run(held, ToyWheel(grip=MU_N), demand=2.0, ticks=50)
+    force = held.force
+    held.hold(omega=10.0)
+    assert held.force == force
+    held.step(1.0, 10.0)  # no acceleration after a tick of no torque: no tyre force observed
+    assert held.force < force
+    assert held.force == pytest.approx((1.0 - held._alpha) * force)

@@ -59,6 +59,12 @@ class TransmissibleTorque:
         self._omega: float | None = None
         self._applied = 0.0
 
+    def hold(self, omega: float | None) -> None:
+        """A tick of zero torque outside the loop (the drive's deadman): the observed force is kept,
+        the next acceleration is measured from this speed and against no applied torque."""
+        self._omega = omega if omega is not None and math.isfinite(omega) else None
+        self._applied = 0.0
+
     def step(self, demand: float, omega: float) -> float:
         """The torque to apply: the demand, capped in its own direction at max(floor, gain * F).
 

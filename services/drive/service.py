@@ -14,6 +14,9 @@ from services.vehicle import load_vehicle, wheel_inertia
 from stack.node import Input, Node, NodeContext, Output
 
 ROLE = df.DRIVE
+# how long the deadman holds the loop's state: past the longest stall measured beside two busy
+# loops (15.6 ms, bench/stall.py), short against the wheel's dynamics (docs/estimator.md)
+HOLD_S = 0.1
 
 
 class Settings(BaseModel):
@@ -62,6 +65,8 @@ class DriveAgent(Node):
         share = vehicle.total_mass / len(vehicle.wheels)  # kg: the mass a wheel accelerates, its static share
         self.cap = TransmissibleTorque(s.mtte, free, share, self.radius, dt) if s.traction == "mtte" else None
         age = s.max_age_periods * dt
+        self.hold_ticks = round(HOLD_S / dt)
+        self.fresh_tick: int | None = None  # the last tick the loop ran on fresh inputs
         self.inputs = [
             Input.of(df.FLOW, df.WHEEL_STATES, ROLE, "state", trigger=True, max_age=age),
             Input.of(df.FLOW, df.WHEEL_REFERENCES, ROLE, "ref", max_age=age),
@@ -79,6 +84,9 @@ class DriveAgent(Node):
             return self._zero(tick, omega, reset=False)
         if ref is not None and ref.torque_off:
             return self._zero(tick, omega)  # safe stop: the torque off, as the supervisor's fault asks
+        if self.fresh_tick is not None and tick - self.fresh_tick > self.hold_ticks:
+            self._reset()  # a gap past a stall: the integral held from before it is no longer this wheel's
+        self.fresh_tick = tick
         v = self.radius * omega
         v_ref = v_ref if v_ref is not None else 0.0
         c = self._factor(inputs["estimate"])
@@ -106,11 +114,17 @@ class DriveAgent(Node):
 
     def _zero(self, tick: int, omega: float | None, reset: bool = True) -> dict[str, Any]:
         if reset:
-            self.controller.reset()
-            if self.cap is not None:
-                self.cap.reset()
+            self._reset()
+        elif self.cap is not None:
+            self.cap.hold(omega)
         v = self.radius * omega if omega is not None else 0.0
         return {"command": WheelCommand(tick=tick, wheel=self.wheel, torque=0.0, v_ref=0.0, v=v, tau=0.0)}
+
+    def _reset(self) -> None:
+        self.controller.reset()
+        if self.cap is not None:
+            self.cap.reset()
+        self.fresh_tick = None
 
     def on_fault(self, tick: int, reason: str) -> dict[str, Any]:
         return self._zero(tick, None)
