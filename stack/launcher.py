@@ -49,12 +49,6 @@ def echo_line(line: str) -> None:
         sys.stdout.flush()
 
 
-def _die_with_parent() -> None:
-    """Runs in the child before exec: SIGTERM when the launcher dies, however it dies."""
-    die_with_parent()
-    os.setpgid(0, 0)  # own process group: a terminal's Ctrl-C reaches the launcher, which stops us in order
-
-
 REFUSED_EVENTS = EventBudget(in_full=20)  # a forger's flood must not become a flood of lines
 
 
@@ -189,7 +183,8 @@ class Launcher:
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
-                preexec_fn=_die_with_parent,
+                preexec_fn=die_with_parent,
+                process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops us in order
                 env=env,
                 pass_fds=handed,
             )

@@ -79,7 +79,7 @@ def main(argv: list[str]) -> int:
         extra = security.client_config(node.ctx.node_id, password)
     user = compose.services[service].user
     if user is not None:  # before the session opens: no message is ever heard as root
-        privileges.become(user, [stats_path(run_dir, node.ctx.node_id), *node.writes])
+        privileges.become(user, run_dir, [stats_path(run_dir, node.ctx.node_id), *node.writes])
     endpoints = _router_endpoints(run_dir, compose.timeouts.ready_s)
     session = open_node(compose.router.session, endpoints, compose.router.multicast, extra, compose.timeouts.lease_ms)
     runner = runner_for(compose.mode)(

@@ -31,6 +31,7 @@ def users():
     made = []
     try:
         for name in names.values():
+            subprocess.run(["userdel", name], capture_output=True)  # one left by a test run that was killed
             subprocess.run(
                 ["useradd", "--system", "--no-create-home", "--shell", "/usr/sbin/nologin", name],
                 check=True,
@@ -71,19 +72,21 @@ def _as_user(user: str, paths: list[str]) -> dict[str, str]:
     for path in paths:
         read, write = os.pipe()
         pid = os.fork()
-        if pid == 0:
-            os.close(read)
+        if pid == 0:  # the child never returns into pytest, whatever happens
             try:
-                os.setgroups([])
-                os.setresgid(entry.pw_gid, entry.pw_gid, entry.pw_gid)
-                os.setresuid(entry.pw_uid, entry.pw_uid, entry.pw_uid)
-                with open(path, "rb") as fh:
-                    fh.read(1)
-                answer = "read"
-            except OSError as exc:
-                answer = type(exc).__name__
-            os.write(write, answer.encode())
-            os._exit(0)
+                os.close(read)
+                try:
+                    os.setgroups([])
+                    os.setresgid(entry.pw_gid, entry.pw_gid, entry.pw_gid)
+                    os.setresuid(entry.pw_uid, entry.pw_uid, entry.pw_uid)
+                    with open(path, "rb") as fh:
+                        fh.read(1)
+                    answer = "read"
+                except OSError as exc:
+                    answer = type(exc).__name__
+                os.write(write, answer.encode())
+            finally:
+                os._exit(0)
         os.close(write)
         os.waitpid(pid, 0)
         with os.fdopen(read) as fh:
@@ -147,7 +150,8 @@ def test_users_it_cannot_run_as_are_every_one_listed_exit_2(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
     lines = res.stderr.strip().splitlines()
     assert any("services.sim.user 'no-such-user-here': no such user on this host" in line for line in lines), lines
-    assert any("services.drive.user 'nobody': cannot reach" in line for line in lines), lines
+    # a Python under /root stops it first; elsewhere the run directory does
+    assert any("services.drive.user 'nobody': cannot" in line for line in lines), lines
     assert not (tmp_path / "run").exists()  # refused before anything started
 
 
