@@ -377,6 +377,20 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serve_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    """--serve and --web, alike for a run (`up`) and a recording (`inspect`)."""
+    p.add_argument(
+        "--serve",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help=f"{what} (IP:PORT or PORT; default loopback, a free port); prints the `rerun --connect` line",
+    )
+    p.add_argument(
+        "--web", nargs="?", const=0, type=int, metavar="PORT", help="--serve, and Rerun's web viewer on this port"
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="holostep", description="Distributed stack for a 7-wheel step-climbing vehicle.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -406,17 +420,7 @@ def parser() -> argparse.ArgumentParser:
         "(a JSON object user -> password, e.g. from a secret store) instead of making fresh ones",
     )
     up.add_argument("--host", help="start only this host's services (compose router.hosts) and meet the others")
-    up.add_argument(
-        "--serve",
-        nargs="?",
-        const="",
-        metavar="ADDRESS",
-        help="also stream the run live from a gRPC server (IP:PORT or PORT; default loopback, a free port); "
-        "prints the `rerun --connect` line",
-    )
-    up.add_argument(
-        "--web", nargs="?", const=0, type=int, metavar="PORT", help="--serve, and Rerun's web viewer on this port"
-    )
+    _serve_arguments(up, "also stream the run live from a gRPC server")
     up.add_argument("--view", action="store_true", help="--serve on loopback and open a Rerun viewer on it")
     up.add_argument("--certs", help="holostep certs directory: TLS with mTLS between hosts under --secure")
     up.set_defaults(func=cmd_up)
@@ -487,17 +491,7 @@ def parser() -> argparse.ArgumentParser:
     insp.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     insp.add_argument("--plot", metavar="DIR", help="write PNG figures like the paper's Fig. 3 and 4")
     insp.add_argument("--view", action="store_true", help="open the recording in the Rerun viewer")
-    insp.add_argument(
-        "--serve",
-        nargs="?",
-        const="",
-        metavar="ADDRESS",
-        help="serve the recording from a gRPC server until Ctrl-C (IP:PORT or PORT; default loopback, a free "
-        "port), as `holostep up --serve` serves a run",
-    )
-    insp.add_argument(
-        "--web", nargs="?", const=0, type=int, metavar="PORT", help="--serve, and Rerun's web viewer on this port"
-    )
+    _serve_arguments(insp, "serve the recording from a gRPC server until Ctrl-C")
     insp.set_defaults(func=cmd_inspect)
 
     certs_p = sub.add_parser("certs", help="a CA and a certificate per host, for --secure links between hosts")

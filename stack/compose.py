@@ -208,7 +208,8 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
                 check(compose)
             except ValueError as exc:
                 problems += [f"{path}: {line}" for line in str(exc).splitlines()]
-    if compose is not None and compose.dataflow is not None and len(roles) == len(compose.services):
+    if valid and compose is not None and compose.dataflow is not None and len(roles) == len(compose.services):
+        # the whole set's wiring: not judged on a file with services left out
         problems += [f"{path}: {line}" for line in flow_problems(compose.dataflow, roles)]
     if problems:
         raise ComposeError("\n".join(dict.fromkeys(problems)))  # a check two services share says it once
@@ -224,6 +225,8 @@ def _without_mistakes(raw: dict[str, Any], exc: pydantic.ValidationError) -> Com
     wrong = {loc[0] for loc in locs} - {"services", "source"}
     bad_services = {loc[1] for loc in locs if loc[0] == "services" and len(loc) > 1}
     trimmed = {k: v for k, v in raw.items() if k not in wrong}
+    if "name" in wrong:
+        trimmed["name"] = "unnamed"  # required, so it has no default to fall back on
     if isinstance(raw.get("services"), dict):
         trimmed["services"] = {n: e for n, e in raw["services"].items() if n not in bad_services}
     try:

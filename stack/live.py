@@ -102,8 +102,8 @@ def serve_file(path: Path, serve: str, web: int | None) -> int:
     own CLI, until Ctrl-C or SIGTERM; the server is stopped by its PID either way. Its exit code."""
     ip, port = split_address(serve)
     cmd = [_rerun_binary(), str(path), "--bind", ip, "--port", str(port)]
-    # --web-viewer hosts the gRPC server too; with --serve-grpc beside it, rerun serves no web page
-    cmd += ["--serve-grpc"] if web is None else ["--web-viewer", "--web-viewer-port", str(web)]
+    # --serve-web hosts the gRPC server too (--web-viewer would also open a browser here)
+    cmd += ["--serve-grpc"] if web is None else ["--serve-web", "--web-viewer-port", str(web)]
     env = {**os.environ, "RUST_LOG": "warn"}  # its own errors (a port in use) still reach the terminal
     server = subprocess.Popen(
         cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=env, preexec_fn=die_with_parent
@@ -115,10 +115,11 @@ def serve_file(path: Path, serve: str, web: int | None) -> int:
                 print(f"holostep: rerun could not serve {path} at {serve} (exit {server.returncode})", file=sys.stderr)
                 return 1
             time.sleep(0.05)
-        print(f"holostep: serving {path} until Ctrl-C", flush=True)
-        print(f"holostep: live: rerun --connect {url(serve)}", flush=True)
+        say = sys.stderr  # stdout holds the summary, which --json makes one object
+        print(f"holostep: serving {path} until Ctrl-C", file=say, flush=True)
+        print(f"holostep: live: rerun --connect {url(serve)}", file=say, flush=True)
         if web is not None:
-            print(f"holostep: live in a browser: http://{LOOPBACK}:{web}/?url={url(serve)}", flush=True)
+            print(f"holostep: live in a browser: http://{ip}:{web}/?url={url(serve)}", file=say, flush=True)
         return server.wait()
     except KeyboardInterrupt:
         return 0

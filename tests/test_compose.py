@@ -82,6 +82,7 @@ def test_a_file_with_several_mistakes_lists_every_one_in_one_go(tmp_path):
     the file once, not once per run of the command."""
     text = Path("compose/step125.yaml").read_text()
     for old, new in [
+        ("name: step125", "name: step 125"),
         ("mode: lockstep", "mode: lockstp"),
         ("control_hz: 200", "control_hz: -5"),
         ("step_height: 0.125", "step_height: tall"),
@@ -94,8 +95,8 @@ def test_a_file_with_several_mistakes_lists_every_one_in_one_go(tmp_path):
     res = holostep("up", str(_write(tmp_path, text)), "--run-dir", str(tmp_path / "run"))
     assert res.returncode == 2 and "Traceback" not in res.stderr + res.stdout
     lines = res.stderr.strip().splitlines()
-    for field in ("mode", "rates.control_hz", "scene.step_height", "services.estimator.settings.method",
+    for field in ("name", "mode", "rates.control_hz", "scene.step_height", "services.estimator.settings.method",
                   "services.estimator.settings.colour", "services.supervisor.settings.speed"):  # fmt: skip
         assert sum(f": {field}: " in line for line in lines) == 1, (field, lines)
-    assert len(lines) == 6, lines
+    assert len(lines) == 7, lines
     assert "allowed: method," in next(line for line in lines if "colour" in line)

@@ -39,6 +39,15 @@ def rows(path: Path, last_tick: int | None = None) -> Counter:
     return out
 
 
+def _client(url: str, heard: Path) -> subprocess.Popen:
+    """A real Rerun client: the viewer binary saving what it hears, with no window."""
+    return subprocess.Popen(
+        [RERUN, url, "--save", str(heard), "--port", str(free_port())],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
 @pytest.mark.slow  # a 6 s realtime run
 def test_a_served_run_reaches_a_client_before_it_ends_and_a_killed_client_costs_the_file_nothing(tmp_path, reap):
     port = free_port()
@@ -52,11 +61,7 @@ def test_a_served_run_reaches_a_client_before_it_ends_and_a_killed_client_costs_
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     assert any(f"rerun --connect {url}" in line for line in said), said  # printed at start
     heard = tmp_path / "client.rrd"
-    client = subprocess.Popen(
-        [RERUN, url, "--save", str(heard), "--port", str(free_port())],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    client = _client(url, heard)
     reap.append(client)
     time.sleep(2.5)  # mid-run: the run goes on for 6 s of wall time
     still_running = proc.poll() is None
@@ -131,11 +136,7 @@ def test_inspect_serves_a_finished_recording_in_full_until_it_is_stopped(tmp_pat
     with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=30) as page:
         assert page.status == 200
     heard = tmp_path / "client.rrd"
-    client = subprocess.Popen(
-        [RERUN, url, "--save", str(heard), "--port", str(free_port())],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    client = _client(url, heard)
     reap.append(client)
     full = rows(run / "recording.rrd")
     got: Counter = Counter()
