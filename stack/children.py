@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import os
 import signal
 
 PR_SET_PDEATHSIG = 1
@@ -13,3 +14,10 @@ def die_with_parent() -> None:
     """SIGTERM when the parent dies, even by SIGKILL: a `preexec_fn`, and again after a change of
     user, which clears it (prctl(2))."""
     _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def worker_env() -> dict[str, str]:
+    """A worker's environment: this one, with the project (the launcher's cwd) first on PYTHONPATH,
+    since compose files name modules of the project they live in."""
+    path = os.pathsep.join(filter(None, [os.getcwd(), os.environ.get("PYTHONPATH")]))
+    return {**os.environ, "PYTHONPATH": path}

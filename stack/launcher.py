@@ -24,7 +24,7 @@ import zenoh
 from schemas.codec import SchemaError, decode, encode
 from schemas.messages import Event, RunInfo
 from stack import hosts, keys, security
-from stack.children import die_with_parent
+from stack.children import die_with_parent, worker_env
 from stack.compose import Compose, finishers
 from stack.dataflow import refused_event
 from stack.node import EventBudget, make_event
@@ -174,7 +174,6 @@ class Launcher:
 
     def _spawn(self, service: str, index: int, node_id: str, restarts: int = 0) -> None:
         log = (self.run_dir / "logs" / f"{node_id}.log").open("ab")
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [os.getcwd(), os.environ.get("PYTHONPATH")]))}
         # under --secure the node's own password, and only its own, on a pipe the child inherits
         handed = [security.hand_over(self.passwords[node_id])] if self.passwords is not None else []
         try:
@@ -185,7 +184,7 @@ class Launcher:
                 stdin=subprocess.DEVNULL,
                 preexec_fn=die_with_parent,
                 process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops us in order
-                env=env,
+                env=worker_env(),
                 pass_fds=handed,
             )
         finally:

@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from stack.children import die_with_parent
+from stack.children import die_with_parent, worker_env
 from stack.compose import Compose, ComposeError
 
 
@@ -56,14 +56,13 @@ def _try_as(entry: pwd.struct_passwd, module: str, run_dir: Path) -> str | None:
     """What stops `entry`'s user from running this service here, found by trying it: this Python,
     its libraries and the project imported as that user, the run directory entered. None if nothing."""
     made = next(p for p in (run_dir, *run_dir.parents) if p.exists())  # the launcher makes the rest, 0755
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [os.getcwd(), os.environ.get("PYTHONPATH")]))}
     try:
         res = subprocess.run(
             [sys.executable, "-c", _TRY, str(made), module],
             user=entry.pw_uid,
             group=entry.pw_gid,
             extra_groups=[],
-            env=env,
+            env=worker_env(),
             capture_output=True,
             text=True,
             timeout=120,
