@@ -16,12 +16,16 @@ services:
     module: services.recorder.service
   drives:     # the emulated drives: one process hosting node IDs 1..7 (the bridge's node_ids)
     module: services.hwbridge.emulator
-    settings: {realtime_priority: 20, inertia: 0.017}  # loaded: each wheel carries a seventh of the body
+    settings:
+      <<: &bus
+        interface: udp_multicast   # python-can's, kept on loopback by services/hwbridge/bus.py
+        channel: 239.74.163.2      # a --set of the channel names both: drives.channel and hwbridge.channel
+      realtime_priority: 20
+      inertia: 0.017               # loaded: each wheel carries a seventh of the body
   hwbridge:
     module: services.hwbridge.service
     settings:
-      interface: udp_multicast   # python-can's, kept on loopback by services/hwbridge/bus.py
-      channel: 239.74.163.2
+      <<: *bus
       realtime_priority: 20      # SCHED_FIFO: services/hwbridge/realtime.py says why
   drive:
     module: services.drive.service

@@ -290,8 +290,14 @@ def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Nod
         index=index,
         replicas=spec.replicas,
         settings=module.Settings.model_validate(spec.settings),
-        compose=compose,
         run_dir=run_dir,
+        mode=compose.mode,
+        control_hz=compose.rates.control_hz,
+        physics_hz=compose.rates.physics_hz,
+        seed=compose.seed,
+        vehicle=compose.vehicle,
+        scene=compose.scene,
+        restarted=frozenset(n for n, s in compose.services.items() if s.restart.policy == "on-failure"),
     )
     return module.build(ctx)
 

@@ -8,7 +8,7 @@ bit for bit.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -86,18 +86,32 @@ class Output:
         return cls(name, topic.type, topic.key)
 
 
-@dataclass
+@dataclass(frozen=True)
 class NodeContext:
+    """A node's own slice of the process set: its validated settings and the run's facts it acts on.
+    Never the whole compose file: what a node may depend on is listed here (stack.compose.build_node)."""
+
     service: str
     index: int
     replicas: int
     settings: BaseModel
-    compose: Any  # stack.compose.Compose; Any to keep this module import-light
     run_dir: Path
+    mode: str = "lockstep"
+    control_hz: float = 200.0
+    physics_hz: float = 1000.0
+    seed: int = 0
+    vehicle: str | None = None  # the vehicle file, resolved; its model is the robot's (services.vehicle)
+    scene: Mapping[str, Any] = field(default_factory=dict)  # opaque here, validated by the robot's Scene
+    restarted: frozenset[str] = frozenset()  # services the launcher restarts when they fail
 
     @property
     def node_id(self) -> str:
         return self.service if self.replicas == 1 else f"{self.service}.{self.index}"
+
+    @property
+    def dt(self) -> float:
+        """The control period, s."""
+        return 1.0 / self.control_hz
 
 
 class Node:

@@ -23,8 +23,7 @@ from schemas.base import Message
 from schemas.codec import SchemaError, decode, decode_batch, encode, encode_batch, type_of_encoding
 from schemas.messages import Event, RunInfo
 from stack import keys
-from stack.compose import finishers, owned_keys
-from stack.dataflow import foreign_entry, refused_event
+from stack.dataflow import Topic, foreign_entry, refused_event
 from stack.gate import TickGate
 from stack.latency import LoopLatency
 from stack.node import (
@@ -70,7 +69,11 @@ class NodeRunner:
         timeout_s: float,
         first_timeout_s: float,
         telemetry_ticks: int = 1,
+        owned: dict[str, dict[str, Topic] | None] | None = None,
+        finishers: set[str] | None = None,
     ) -> None:
+        """`owned`: each node's own output keys, what a telemetry batch may carry (None: no declared
+        dataflow); `finishers`: the node ids whose run.finished ends the run (stack.compose)."""
         self.node = node
         self.session = session
         self.robot = robot
@@ -97,11 +100,8 @@ class NodeRunner:
         self._entities: list[Any] = []
         self._watch_lock = threading.Lock()
         self._out_keys = output_keys(node)
-        # a telemetry batch may carry only its own node's outputs (None: no declared dataflow)
-        self._owned = owned_keys(node.ctx.compose) if node.watches_telemetry else None
-        # an event must come from the node whose key it is on, and only the mission's owner ends a run
-        watches_events = any(p.startswith(f"{keys.EVENTS}/") for p in node.watch)
-        self._finishers = finishers(node.ctx.compose) if watches_events else None
+        self._owned = owned
+        self._finishers = finishers
         fan_in = [inp for inp in node.inputs if inp.count > 1]
         clocked = mode == "realtime" and not any(inp.trigger for inp in node.inputs)
         # the plant in realtime: how long until every reply to its tick is back

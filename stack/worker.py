@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from stack import keys, logs, privileges, security
-from stack.compose import Compose, build_node
+from stack.compose import Compose, build_node, finishers, owned_keys
 from stack.node import NodeStartError
 from stack.runner import NodeRunner, runner_for
 from stack.session import open_node
@@ -91,6 +91,8 @@ def main(argv: list[str]) -> int:
         timeout_s=compose.timeouts.lockstep_s,
         first_timeout_s=compose.timeouts.first_tick_s,
         telemetry_ticks=compose.rates.telemetry_ticks,
+        owned=owned_keys(compose) if node.watches_telemetry else None,
+        finishers=finishers(compose) if any(p.startswith(f"{keys.EVENTS}/") for p in node.watch) else None,
     )
     runner.install_signals()
     runner.declare()

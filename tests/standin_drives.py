@@ -19,7 +19,7 @@ class Settings(BaseModel):
 class StandinDrive(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
-        self.dt = 1.0 / ctx.compose.rates.control_hz
+        self.dt = ctx.dt
         self.inputs = [Input("state", WheelStates, "wheels/state", trigger=True, max_age=0.1)]
         self.outputs = [Output("command", WheelCommand, "wheel/{i}/command")]
         self.done = False

@@ -5,14 +5,11 @@ from __future__ import annotations
 import pytest
 
 from schemas.messages import SlipEstimate, WheelReferences, WheelStates
-from services.drive.service import DriveAgent, Settings
-from stack.compose import load
-from stack.node import NodeContext
+from stack.testing import harness
 
 
 def agent(tmp_path, index=2, **settings):
-    compose = load("compose/step125.yaml")
-    return DriveAgent(NodeContext("drive", index, 7, Settings(**settings), compose, tmp_path))
+    return harness("compose/step125.yaml", "drive", tmp_path, index=index, **settings).node
 
 
 def estimate(c, scale=None):

@@ -120,8 +120,18 @@ def test_the_emulated_compose_file_is_valid_and_realtime():
 )
 def test_a_bad_bridge_configuration_is_one_line(assignment, needle):
     with pytest.raises(ComposeError) as err:
-        load(ROOT / EMULATED, [assignment])
+        load(ROOT / "compose/hardware.yaml", [assignment])
     assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_emulated_drives_off_the_bridges_bus_are_refused_by_name():
+    with pytest.raises(ComposeError) as err:
+        load(ROOT / EMULATED, ["hwbridge.channel=239.74.163.99", "drives.node_ids=[1,2,3,4,5,6,8]"])
+    lines = str(err.value).splitlines()
+    assert len(lines) == 2, lines
+    assert "services.drives.settings.channel" in lines[0] and "239.74.163.99" in lines[0]
+    assert "services.drives.settings.node_ids" in lines[1]
+    load(ROOT / EMULATED, list(on_bus("239.74.163.99")))  # both moved: one bus again
 
 
 # ---- the software bus ------------------------------------------------------------------------------
@@ -141,6 +151,11 @@ def test_the_loopback_bus_delivers_to_others_but_not_back_to_the_sender():
 
 
 # ---- the stack against emulated drives (real processes) --------------------------------------------
+def on_bus(channel: str) -> tuple[str, str]:
+    """The --sets that put the bridge and the emulated drives on a bus of this test's own."""
+    return f"hwbridge.channel={channel}", f"drives.channel={channel}"
+
+
 def _run(run_dir: Path, reap: list, *sets: str, timeout: float = 60) -> list[tuple[float, str]]:
     """The launcher until it exits, each output line with its arrival time (s, monotonic)."""
     args = ["up", EMULATED, "--run-dir", str(run_dir)]
@@ -161,7 +176,7 @@ def _run(run_dir: Path, reap: list, *sets: str, timeout: float = 60) -> list[tup
 
 @pytest.mark.slow
 def test_wheel_speeds_follow_the_references_on_emulated_drives(tmp_path, reap):
-    lines = _run(tmp_path, reap, "supervisor.duration_s=4", "hwbridge.channel=239.74.163.211")
+    lines = _run(tmp_path, reap, "supervisor.duration_s=4", *on_bus("239.74.163.211"))
     out = "\n".join(t for _, t in lines)
     assert "run finished (ok)" in out, out[-3000:]
     assert "plant.fault" not in out, out[-3000:]
@@ -177,7 +192,7 @@ def test_wheel_speeds_follow_the_references_on_emulated_drives(tmp_path, reap):
 @pytest.mark.slow
 def test_a_drive_that_refuses_the_mode_stops_the_start_naming_the_drive(tmp_path, reap):
     """0x6060 is taken but 0x6061 keeps the old mode: the bridge reads it back and refuses to start."""
-    lines = _run(tmp_path, reap, "drives.supported_modes=[4]", "hwbridge.channel=239.74.163.214")
+    lines = _run(tmp_path, reap, "drives.supported_modes=[4]", *on_bus("239.74.163.214"))
     out = "\n".join(t for _, t in lines)
     assert "cannot start: drive node 1 (wheel 0): asked for mode of operation 10 (0x6060)" in out, out[-3000:]
     assert "Traceback" not in out and "run finished" not in out
@@ -186,7 +201,7 @@ def test_a_drive_that_refuses_the_mode_stops_the_start_naming_the_drive(tmp_path
 @pytest.mark.slow
 def test_a_drive_without_remote_requests_is_brought_up(tmp_path, reap):
     """Its PDO COB-IDs carry bit 30 and it refuses one written without it: the bridge keeps the bit."""
-    lines = _run(tmp_path, reap, "drives.rtr=false", "supervisor.duration_s=2", "hwbridge.channel=239.74.163.215")
+    lines = _run(tmp_path, reap, "drives.rtr=false", "supervisor.duration_s=2", *on_bus("239.74.163.215"))
     out = "\n".join(t for _, t in lines)
     # brought up is started: how the run then goes on a loaded host is the tracking test's question
     assert "run started" in out and "0x06090030" not in out and "cannot start" not in out, out[-3000:]
@@ -198,7 +213,7 @@ def test_the_drives_stay_disabled_but_watched_until_the_run_starts(tmp_path, rea
     still starting: the bridge's supervision sees it before the run, and the start is refused with no
     drive ever enabled."""
     inject = "drives.inject=[{node_id: 3, at_s: 0.0, after: operational, kind: silent}]"
-    lines = _run(tmp_path, reap, inject, "supervisor.duration_s=2", "hwbridge.channel=239.74.163.220")
+    lines = _run(tmp_path, reap, inject, "supervisor.duration_s=2", *on_bus("239.74.163.220"))
     out = "\n".join(t for _, t in lines)
     assert "cannot start: a fault during start-up, drives not enabled" in out, out[-3000:]
     assert "drive node 3 (wheel 2)" in out.split("cannot start: a fault during start-up")[1], out[-3000:]
@@ -242,7 +257,8 @@ def test_the_drives_quick_stop_by_themselves_when_the_bridge_is_killed(tmp_path,
     compose["services"]["supervisor"]["settings"]["duration_s"] = 60.0
     path = tmp_path / "bridge-and-stack.yaml"
     path.write_text(yaml.safe_dump(compose))
-    emulator = _emulator_on_its_own_threads(NodeContext("drives", 0, 1, EMULATED_DRIVES, load(path), tmp_path))
+    drives = EMULATED_DRIVES.model_copy(update={"channel": "239.74.163.216"})
+    emulator = _emulator_on_its_own_threads(NodeContext("drives", 0, 1, drives, tmp_path))
     aborts: dict[int, float] = {}  # node ID -> when it took the abort connection action
     reasons: list[str] = []
 
@@ -282,7 +298,7 @@ def test_the_drives_quick_stop_by_themselves_when_the_bridge_is_killed(tmp_path,
 @pytest.mark.slow
 def test_a_drive_without_the_watch_objects_is_a_warning_that_names_the_risk(tmp_path, reap):
     sets = ("drives.watch=false", "drives.rpdo_deadline=false", "supervisor.duration_s=1")
-    lines = _run(tmp_path, reap, *sets, "hwbridge.channel=239.74.163.217")
+    lines = _run(tmp_path, reap, *sets, *on_bus("239.74.163.217"))
     out = "\n".join(t for _, t in lines)
     assert "drive node 4 (wheel 3) has no heartbeat consumer (0x1016)" in out, out[-3000:]
     assert "drive node 4 (wheel 3) has no RPDO deadline (0x1400.5)" in out, out[-3000:]
@@ -314,11 +330,11 @@ def test_wheels_in_the_air_track_without_hitting_the_torque_limit_in_bring_up_mo
     contrast is checked against the bring-up run's own peak, not against the limit."""
     limit = 3.5  # the default vehicle's motor
     free = ("supervisor.duration_s=4", "drives.inertia=0.0033")
-    _run(tmp_path / "air", reap, *free, "drive.wheels_in_the_air=true", "hwbridge.channel=239.74.163.218")
+    _run(tmp_path / "air", reap, *free, "drive.wheels_in_the_air=true", *on_bus("239.74.163.218"))
     air = _tracking(tmp_path / "air")
     for i, (error, peak) in enumerate(air):
         assert error < 0.10 and peak < limit, f"wheel {i}: error {100 * error:.1f} %, peak torque {peak:.2f} N m"
-    _run(tmp_path / "loaded-gains", reap, *free, "hwbridge.channel=239.74.163.219")
+    _run(tmp_path / "loaded-gains", reap, *free, *on_bus("239.74.163.219"))
     loaded = _tracking(tmp_path / "loaded-gains")
     peak_air, peak_loaded = max(p for _, p in air), max(p for _, p in loaded)
     assert peak_loaded > 4 * peak_air, f"the control did not ring: peaks {peak_loaded:.2f} vs {peak_air:.2f} N m"
@@ -327,9 +343,7 @@ def test_wheels_in_the_air_track_without_hitting_the_torque_limit_in_bring_up_mo
 def _faulted_run(run_dir, inject: str, channel: str):
     procs: list = []
     try:
-        lines = _run(
-            run_dir, procs, "supervisor.duration_s=4", f"drives.inject={inject}", f"hwbridge.channel={channel}"
-        )
+        lines = _run(run_dir, procs, "supervisor.duration_s=4", f"drives.inject={inject}", *on_bus(channel))
     finally:
         for proc in procs:
             if proc.poll() is None:
@@ -382,7 +396,7 @@ def test_a_cut_bus_quick_stops_every_drive_on_its_own_deadline(tmp_path, reap):
     """All seven drives cut off at once, 1.5 s into the run: none hears the bridge's quick stop, so
     each must quick-stop on its own watchdog, and the bridge sees the TPDOs stop."""
     cut = ", ".join(f"{{node_id: {n}, at_s: 1.5, kind: cut}}" for n in range(1, 8))
-    lines = _run(tmp_path, reap, f"drives.inject=[{cut}]", "supervisor.duration_s=4", "hwbridge.channel=239.74.163.221")
+    lines = _run(tmp_path, reap, f"drives.inject=[{cut}]", "supervisor.duration_s=4", *on_bus("239.74.163.221"))
     out = "\n".join(t for _, t in lines)
     cut_at = {int(t.split("node ")[1].split(":")[0]): at for at, t in lines if "emulator.cut node" in t}
     stopped = {int(t.split("node ")[1].split(":")[0]): at for at, t in lines if "emulator.abort node" in t}
@@ -400,7 +414,7 @@ def test_a_cut_bus_quick_stops_every_drive_on_its_own_deadline(tmp_path, reap):
 @pytest.mark.slow
 def test_a_drive_that_resets_is_a_fault_within_a_heartbeat_and_the_others_quick_stop(tmp_path, reap):
     reset = "drives.inject=[{node_id: 5, at_s: 1.5, kind: reset}]"
-    lines = _run(tmp_path, reap, reset, "supervisor.duration_s=4", "hwbridge.channel=239.74.163.222")
+    lines = _run(tmp_path, reap, reset, "supervisor.duration_s=4", *on_bus("239.74.163.222"))
     reset_at = next(at for at, t in lines if "emulator.reset node 5" in t)
     seen_at, seen = next((at, t) for at, t in lines if "plant.fault" in t and "drive node 5" in t)
     assert "left NMT OPERATIONAL" in seen and "quick stop on all drives" in seen, seen

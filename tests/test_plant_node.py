@@ -5,23 +5,14 @@ from __future__ import annotations
 import pytest
 
 from schemas.messages import SupervisorStatus, WheelCommand
-from services.sim import service as sim_service
-from stack.compose import load
-from stack.node import NodeContext
+from stack.testing import harness
 
 
 @pytest.fixture
 def plant(tmp_path):
-    compose = load("compose/step125.yaml")
-    settings = sim_service.Settings.model_validate(compose.services["sim"].settings)
-    node = sim_service.build(NodeContext("sim", 0, 1, settings, compose, tmp_path))
-    events = []
-    node.emit = lambda kind, text="", level="info", tick=None, **data: events.append((kind, level, data))
-    node.configure()  # the lifecycle the runtime drives
-    node.activate()
-    yield node, events
-    node.deactivate()
-    node.close()
+    h = harness("compose/step125.yaml", "sim", tmp_path).start()  # the lifecycle the runtime drives
+    yield h.node, h.events
+    h.stop()
 
 
 def commands(torques):

@@ -49,7 +49,7 @@ class Consumer(Node):
 
 
 def start_node(cls: type[Node], name: str, endpoint: str, run_dir: Path, timeout_s: float):
-    ctx = NodeContext(service=name, index=0, replicas=1, settings=None, compose=None, run_dir=run_dir)
+    ctx = NodeContext(service=name, index=0, replicas=1, settings=None, run_dir=run_dir)
     session = open_client([endpoint])
     node_runner = LockstepRunner(cls(ctx), session, ROBOT, "lockstep", 100.0, timeout_s, timeout_s)
     node_runner.declare()

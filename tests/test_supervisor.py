@@ -7,20 +7,13 @@ import math
 import pytest
 
 from schemas.messages import BodyCommand, BodyState, EStop, Resume
-from services.supervisor.service import Settings, Supervisor
-from services.vehicle import flat_wheel_speeds, load_vehicle
-from stack.compose import load
-from stack.node import NodeContext
+from services.vehicle import flat_wheel_speeds
+from stack.testing import harness
 
 
 def supervisor(tmp_path, compose_file="compose/flat.yaml", sets=(), **settings):
-    compose = load(compose_file, list(sets))
-    merged = {**compose.services["supervisor"].settings, **settings}
-    ctx = NodeContext("supervisor", 0, 1, Settings(**merged), compose, tmp_path)
-    node = Supervisor(ctx)
-    events = []
-    node.emit = lambda kind, text="", level="info", tick=None, **data: events.append((kind, level, data))
-    return node, events
+    h = harness(compose_file, "supervisor", tmp_path, sets=sets, **settings)
+    return h.node, h.events
 
 
 def body(tick, t, x=0.0, z=0.2, pitch=0.0):
@@ -138,7 +131,7 @@ def test_an_estop_is_not_resumable(tmp_path):
 
 def test_backward_drives_toward_negative_x(tmp_path):
     node, _ = supervisor(tmp_path, "compose/step125.yaml", sets=["scene.direction=backward"])
-    vehicle = load_vehicle(node.ctx.compose.vehicle)
+    vehicle = node.vehicle
     out = step(node, 400, 2.0)
     assert out["ref"].v_ref == pytest.approx(flat_wheel_speeds(vehicle, -0.25, 0.0, 0.0))
 

@@ -30,7 +30,7 @@ class ToyPlant(Node):
         self.outputs = [Output("state", WheelStates, "wheels/state")]
         self.x = [0.1 * i for i in range(self.n)]
         self.hash = hashlib.sha256()
-        self.dt = 1.0 / ctx.compose.rates.control_hz
+        self.dt = ctx.dt
 
     def step(self, tick: int, inputs: dict[str, Any]) -> dict[str, Any]:
         if inputs["commands"]:
@@ -78,7 +78,7 @@ class ToyAgent(Node):
 class ToyMixer(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
-        n = ctx.compose.services["plant"].settings.get("n", 7)
+        n = ctx.settings.n
         self.inputs = [Input("commands", WheelCommand, "wheel/*/command", count=n)]
         self.outputs = [Output("gain", SlipEstimate, "toy/gain")]
 

@@ -53,10 +53,10 @@ class DriveAgent(Node):
         super().__init__(ctx)
         s: Settings = ctx.settings
         self.s = s
-        vehicle = load_vehicle(ctx.compose.vehicle)
+        vehicle = load_vehicle(ctx.vehicle)
         self.wheel = ctx.index
         self.radius = vehicle.wheels[self.wheel].radius
-        dt = 1.0 / ctx.compose.rates.control_hz
+        dt = ctx.dt
         limit = s.torque_limit if s.torque_limit is not None else vehicle.motor.torque_limit
         free, loaded = wheel_inertia(vehicle, self.wheel)
         scale = free / loaded if s.wheels_in_the_air else 1.0

@@ -32,10 +32,10 @@ class Settings(EstimatorSettings):
 class EstimatorNode(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
-        n = len(load_vehicle(ctx.compose.vehicle).wheels)
+        n = len(load_vehicle(ctx.vehicle).wheels)
         self.settings = ctx.settings.core()
-        self.core = SlipEstimator(self.settings, n, 1.0 / ctx.compose.rates.control_hz)
-        age = 3.0 / ctx.compose.rates.control_hz
+        self.core = SlipEstimator(self.settings, n, ctx.dt)
+        age = 3.0 / ctx.control_hz
         self.inputs = [Input.of(df.FLOW, df.WHEEL_COMMAND, ROLE, "reports", count=n, trigger=True, max_age=age)]
         self.outputs = [Output.of(df.SLIP_ESTIMATE, "estimate")]
 

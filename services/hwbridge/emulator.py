@@ -39,6 +39,8 @@ from services.hwbridge.bus import open_bus
 from services.hwbridge.cia402 import State
 from services.hwbridge.realtime import raise_priority
 from services.hwbridge.service import Settings as BridgeSettings
+from services.hwbridge.service import node_ids
+from services.vehicle import load_vehicle
 from stack.node import Node, NodeContext
 
 EDS = Path(__file__).with_name("drive.eds")
@@ -73,8 +75,10 @@ class Injection(BaseModel):
 
 class Settings(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    bridge: str = Field("hwbridge", description="the bridge service whose bus and node IDs these drives use")
-    node_ids: list[int] | None = Field(None, description="default: the bridge's node IDs, else 1..7")
+    bridge: str = Field("hwbridge", description="the bridge these drives answer: its bus and node IDs are theirs")
+    interface: str = Field("udp_multicast", description="python-can interface, as the bridge's")
+    channel: str = Field("239.74.163.2", description="the bus, as the bridge's channel")
+    node_ids: list[int] = Field([1, 2, 3, 4, 5, 6, 7], description="the drives' CANopen node IDs, as the bridge's")
     rated_torque_mnm: int = Field(150, gt=0, description="0x6076, motor side, mN m")
     max_torque_permille: int = Field(1200, gt=0, le=32767, description="0x6072: torque limit, per mille of rated")
     encoder_increments: int = Field(4096, gt=0, description="0x608F.1, per motor revolution")
@@ -413,10 +417,9 @@ class DriveEmulator(Node):
         super().__init__(ctx)
         s: Settings = ctx.settings
         raise_priority(s.realtime_priority)
-        bridge = BridgeSettings.model_validate(ctx.compose.services[s.bridge].settings)
-        ids = s.node_ids or bridge.node_ids or list(range(1, 8))
+        ids = s.node_ids
         logging.getLogger("canopen").setLevel(logging.WARNING)  # one line per SDO transfer otherwise
-        self.network = canopen.Network(open_bus(bridge.interface, bridge.channel))
+        self.network = canopen.Network(open_bus(s.interface, s.channel))
         self.network.NOTIFIER_CYCLE = 0.1  # a quick shutdown
         self.network.connect()
         self.drives: list[EmulatedDrive] = []
@@ -465,6 +468,32 @@ class DriveEmulator(Node):
         for drive in self.drives:
             drive.node.nmt.stop_heartbeat()
         self.network.disconnect()
+
+
+def check(compose) -> None:
+    """The drives must sit on the bridge's bus with the bridge's node IDs, or the bridge waits for drives
+    that never answer; each service has its own copy, so a --set of one alone is named here."""
+    problems = []
+    for name, svc in compose.services.items():
+        if svc.module != __name__:
+            continue
+        s = Settings.model_validate(svc.settings)
+        bridge = compose.services.get(s.bridge)
+        if bridge is None:
+            problems.append(f"services.{name}.settings.bridge: no service {s.bridge!r} in this file")
+            continue
+        b = BridgeSettings.model_validate(bridge.settings)
+        theirs: dict[str, Any] = {"interface": b.interface, "channel": b.channel}
+        if compose.vehicle is not None:  # else the bridge's own check says so
+            theirs["node_ids"] = node_ids(b, len(load_vehicle(compose.vehicle).wheels))
+        for key, value in theirs.items():
+            if getattr(s, key) != value:
+                problems.append(
+                    f"services.{name}.settings.{key}: {getattr(s, key)!r} is not the bridge's "
+                    f"(services.{s.bridge}.settings.{key}: {value!r}); set both"
+                )
+    if problems:
+        raise ValueError("\n".join(problems))
 
 
 def build(ctx: NodeContext) -> Node:

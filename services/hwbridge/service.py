@@ -108,9 +108,8 @@ def build(ctx: NodeContext) -> Node:
     from services.hwbridge.plant import HwPlant  # canopen loads here, not when a compose file is checked
 
     raise_priority(ctx.settings.realtime_priority)
-    compose = ctx.compose
-    vehicle = load_vehicle(compose.vehicle)
+    vehicle = load_vehicle(ctx.vehicle)
     n = len(vehicle.wheels)
-    plant = HwPlant(ctx.settings, node_ids(ctx.settings, n), control_hz=compose.rates.control_hz)
-    max_age = ctx.settings.command_max_age_periods / compose.rates.control_hz
+    plant = HwPlant(ctx.settings, node_ids(ctx.settings, n), control_hz=ctx.control_hz)
+    max_age = ctx.settings.command_max_age_periods / ctx.control_hz
     return PlantNode(ctx, plant, n, max_age, vehicle.motor.torque_limit)

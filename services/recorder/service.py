@@ -82,16 +82,16 @@ class Recorder(Node):
 
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
-        vehicle = load_vehicle(ctx.compose.vehicle)
+        vehicle = load_vehicle(ctx.vehicle)
         self.n = len(vehicle.wheels)
-        self.dt = 1.0 / ctx.compose.rates.control_hz
-        self.realtime = ctx.compose.mode == "realtime"
+        self.dt = ctx.dt
+        self.realtime = ctx.mode == "realtime"
         self.timing: dict[str, dict[str, int]] = {}  # realtime: each node's missed periods and skipped triggers
         self.summary = RunSummary(self.n, wheel_info=wheel_infos(vehicle), peak_grip_slip=vehicle.friction.peak_slip)
         s = ctx.settings
         serve = split_address(s.serve) if s.serve else None
         self.writer = (
-            RrdWriter(ctx.run_dir / s.file, ctx.run_dir.name, vehicle, ctx.compose.scene, serve, s.serve_memory)
+            RrdWriter(ctx.run_dir / s.file, ctx.run_dir.name, vehicle, ctx.scene, serve, s.serve_memory)
             if s.file
             else NullWriter()
         )

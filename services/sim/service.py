@@ -44,14 +44,13 @@ def check(compose) -> None:
 def build(ctx: NodeContext) -> Node:
     from services.sim.plant import SimPlant  # pybullet loads here, not when a compose file is checked
 
-    compose = ctx.compose
-    vehicle = load_vehicle(compose.vehicle)
+    vehicle = load_vehicle(ctx.vehicle)
     plant = SimPlant(
         vehicle,
-        Scene.model_validate(compose.scene),
-        physics_hz=int(compose.rates.physics_hz),
-        control_hz=int(compose.rates.control_hz),
-        seed=compose.seed,
+        Scene.model_validate(ctx.scene),
+        physics_hz=int(ctx.physics_hz),
+        control_hz=int(ctx.control_hz),
+        seed=ctx.seed,
     )
-    max_age = ctx.settings.command_max_age_periods / compose.rates.control_hz
+    max_age = ctx.settings.command_max_age_periods / ctx.control_hz
     return PlantNode(ctx, plant, len(vehicle.wheels), max_age, vehicle.motor.torque_limit)

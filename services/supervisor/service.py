@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.messages import BodyCommand, BodyState, EStop, Resume, SupervisorStatus, WheelReferences
 from services import dataflow as df
+from services.sim.scene import Scene
 from services.supervisor.track import Line, TrackSettings, correction, line_from
 from services.vehicle import Vehicle, load_vehicle, wheel_positions, wheel_speeds
 from stack.node import EventBudget, Input, Node, NodeContext, Output
@@ -64,16 +65,16 @@ class Supervisor(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.s: Settings = ctx.settings
-        self.vehicle: Vehicle = load_vehicle(ctx.compose.vehicle)
-        scene = ctx.compose.scene
-        self.step_mission = scene.get("kind", "flat") == "step" and self.s.duration_s is None
-        self.sign = -1.0 if scene.get("direction", "forward") == "backward" else 1.0
-        self.step_distance = float(scene.get("step_distance", 0.6))
-        self.step_height = float(scene.get("step_height", 0.125))
+        self.vehicle: Vehicle = load_vehicle(ctx.vehicle)
+        scene = Scene.model_validate(ctx.scene)
+        self.step_mission = scene.kind == "step" and self.s.duration_s is None
+        self.sign = scene.sign
+        self.step_distance = scene.step_distance
+        self.step_height = scene.step_height
         xs = [p[0] for p in wheel_positions(self.vehicle)]
         radius = max(w.radius for w in self.vehicle.wheels)
         self.trailing = (min(xs) if self.sign > 0 else -max(xs)) - radius  # trailing wheel edge, body x
-        self.dt = 1.0 / ctx.compose.rates.control_hz
+        self.dt = ctx.dt
         twist = self.s.twist if self.s.twist is not None else [self.sign * self.s.speed, 0.0, 0.0]
         self.twist = [float(v) for v in twist]
         self.phase = "driving"
@@ -118,9 +119,8 @@ class Supervisor(Node):
             self.lost.append(node_id)
             if self.phase in ("fault", "done"):
                 return
-            service = self.ctx.compose.services.get(node_id.split(".")[0])
-            restarts = service is not None and service.restart.policy == "on-failure"
-            self.resumable = restarts and self.ctx.compose.mode == "realtime"
+            restarts = node_id.split(".")[0] in self.ctx.restarted
+            self.resumable = restarts and self.ctx.mode == "realtime"
             why = f"lost node {node_id}"
             self.phase, self.fault = "fault", why
             # critical ends the run; a node the launcher restarts leaves it safely stopped until a resume
