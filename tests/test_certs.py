@@ -8,7 +8,7 @@ from cryptography import x509
 from cryptography.x509.oid import NameOID
 
 from stack import certs
-from tests.conftest import holostep
+from tests.helpers import holostep
 
 
 def load(path) -> x509.Certificate:

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from stack.compose import ComposeError, load
-from tests.conftest import holostep
+from tests.helpers import holostep
 
 TOY = "tests/compose/toy.yaml"
 

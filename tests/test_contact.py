@@ -8,7 +8,7 @@ import pytest
 from services.experiment.drawbar import experiment
 from services.sim.contact import S_B, burckhardt, friction_coefficient, slip_ratio
 from services.vehicle import load_vehicle
-from tests.conftest import ROOT
+from tests.helpers import ROOT
 
 PEAK, SLIDING, PEAK_SLIP = 1.0, 0.7, 0.15
 
@@ -62,7 +62,7 @@ def test_drawbar_rig_measures_the_model_on_floor_and_face(vehicle):
 
 
 def test_drawbar_command_prints_one_json_object():
-    from tests.conftest import holostep
+    from tests.helpers import holostep
 
     res = holostep("experiment", "drawbar", "--json")
     assert res.returncode == 0, res.stderr

@@ -12,7 +12,7 @@ import pytest
 
 from services.experiment.methods import METHODS
 from services.recorder.inspect import read
-from tests.conftest import ROOT, alive, holostep, pids, start_holostep, wait_for_line
+from tests.helpers import ROOT, alive, holostep, pids, start_holostep, wait_for_line
 
 pytestmark = pytest.mark.slow
 RERUN = str(Path(ROOT, ".venv/bin/rerun")) if Path(ROOT, ".venv/bin/rerun").exists() else "rerun"

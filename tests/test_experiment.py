@@ -13,7 +13,7 @@ from services.experiment.paper import _fine_grid
 from services.experiment.stats import climbability, firth_logit, mcnemar_exact, rate_ci
 from services.experiment.trials import Trial, job_for, track
 from services.recorder.inspect import Recording
-from tests.conftest import ROOT, holostep
+from tests.helpers import ROOT, holostep
 
 PAPER = ROOT / "compose/paper.yaml"
 

@@ -27,8 +27,8 @@ from pathlib import Path
 import pytest
 
 from services.recorder.inspect import read
-from tests.conftest import ROOT, alive, holostep, pids, start_holostep, wait_for_line
 from tests.faultlab import Latency, Probe, Row, from_recording, measure, table, write_report
+from tests.helpers import ROOT, alive, holostep, pids, start_holostep, wait_for_line
 
 pytestmark = pytest.mark.slow
 
@@ -44,7 +44,7 @@ REALTIME = [*("--set", "mode=realtime"), *("--set", "supervisor.time_limit_s=120
 
 
 def lease(ms: int) -> list[str]:
-    """The lease of a row, set over the tests' longer one (tests/conftest.py)."""
+    """The lease of a row, set over the tests' longer one (tests/helpers.py)."""
     return ["--set", f"timeouts.lease_s={ms / 1e3:g}"]
 
 

@@ -37,7 +37,6 @@ from services.recorder.service import Recorder
 from services.vehicle import load_vehicle
 from stack.runner import REJECT_EVENTS
 from stack.session import open_client
-from tests.conftest import ROOT, alive, pids, start_holostep, wait_for_line
 from tests.fuzz import (
     WRONG_TYPES,
     Payload,
@@ -47,6 +46,7 @@ from tests.fuzz import (
     keys_of_default_set,
     sample_of,
 )
+from tests.helpers import ROOT, alive, pids, start_holostep, wait_for_line
 
 pytestmark = pytest.mark.slow
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from stack.security import router_password, router_user
-from tests.conftest import ROOT, holostep, trajectory_hash, wait_for_line, with_test_lease
+from tests.helpers import ROOT, holostep, trajectory_hash, wait_for_line, with_test_lease
 
 pytestmark = pytest.mark.slow  # two or three runs each: 14-24 s here
 

@@ -23,7 +23,7 @@ from services.hwbridge.emulator import Settings as EmulatorSettings
 from services.recorder.inspect import read
 from stack.compose import ComposeError, load
 from stack.node import NodeContext
-from tests.conftest import ROOT, alive, pids, start_holostep, wait_for_line
+from tests.helpers import ROOT, alive, pids, start_holostep, wait_for_line
 
 EMULATED = "compose/hardware-emulated.yaml"
 HEARTBEAT_MS = 50  # the bridge's default, used by the emulated compose file

@@ -20,7 +20,7 @@ import rerun_cli
 
 from stack.compose import load
 from stack.live import free_port, sets
-from tests.conftest import holostep, start_holostep, wait_for_line
+from tests.helpers import holostep, start_holostep, wait_for_line
 
 # the binary itself, not the `rerun` entry point, which runs it as a child: a kill must reach the client
 RERUN = str(Path(rerun_cli.__file__).parent / "rerun")

@@ -17,7 +17,7 @@ import pytest
 
 from stack import privileges
 from stack.compose import ComposeError, load
-from tests.conftest import holostep, pids, start_holostep, wait_for_line
+from tests.helpers import holostep, pids, start_holostep, wait_for_line
 
 FLAT = "compose/flat.yaml"
 SERVICES = ("recorder", "sim", "drive", "estimator", "supervisor")

@@ -15,7 +15,7 @@ import zenoh
 from schemas.codec import decode, encode
 from schemas.messages import Event, SlipEstimate, WheelCommand
 from stack.session import open_client
-from tests.conftest import ROOT, alive, holostep, pids, start_holostep, trajectory_hash, wait_for_line
+from tests.helpers import ROOT, alive, holostep, pids, start_holostep, trajectory_hash, wait_for_line
 
 TOY = "tests/compose/toy.yaml"
 pytestmark = pytest.mark.slow

@@ -22,7 +22,7 @@ from stack import keys, security
 from stack.compose import build_node, load
 from stack.node import make_event
 from stack.session import config
-from tests.conftest import holostep, start_holostep, wait_for_line
+from tests.helpers import holostep, start_holostep, wait_for_line
 
 FLAT = "compose/flat.yaml"
 SHORT = ["--set", "supervisor.duration_s=0.5"]

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from tests.conftest import holostep
+from tests.helpers import holostep
 
 pytestmark = pytest.mark.slow
 
