@@ -70,7 +70,7 @@ def type_of_encoding(encoding: zenoh.Encoding | str) -> type[Message]:
 
 
 def tag(cls: type[Message]) -> str:
-    """A type's name and version as a batch entry names it: `WheelState/1`."""
+    """A type's name and version as a batch entry names it: `WheelStates/1`."""
     return f"{cls.TYPE}/{cls.VERSION}"
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -30,3 +31,18 @@ def export(directory: Path) -> list[Path]:
         path.write_text(text)
         written.append(path)
     return written
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    for path in export(Path(args.dir)):
+        print(path)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """`holostep schemas export DIR`, an entry point of `holostep.commands`."""
+    schemas = sub.add_parser("schemas", help="message schemas")
+    ssub = schemas.add_subparsers(dest="schemas_command", required=True, metavar="ACTION")
+    exp = ssub.add_parser("export", help="write one JSON Schema file per message type")
+    exp.add_argument("dir")
+    exp.set_defaults(func=cmd_export)

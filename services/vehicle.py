@@ -263,24 +263,6 @@ def wheel_positions(vehicle: Vehicle, link_angles: Sequence[float] | None = None
     return [tuple(float(c) for c in p) for p, _ in _wheel_frames(vehicle, link_angles)]  # type: ignore[misc]
 
 
-def drive_directions(vehicle: Vehicle, link_angles: Sequence[float] | None = None) -> list[Vec3]:
-    """Unit drive directions in the body frame; a link's rotation tilts the directions of its wheels."""
-    out = []
-    for w, (_, r) in zip(vehicle.wheels, _wheel_frames(vehicle, link_angles), strict=True):
-        d = r @ np.array([w.drive_direction[0], w.drive_direction[1], 0.0])
-        out.append(tuple(float(c) for c in d))
-    return out  # type: ignore[return-value]
-
-
-def axle_directions(vehicle: Vehicle, link_angles: Sequence[float] | None = None) -> list[Vec3]:
-    """Unit axles, z x d: positive rotation about the axle rolls the wheel along its drive direction."""
-    out = []
-    for w, (_, r) in zip(vehicle.wheels, _wheel_frames(vehicle, link_angles), strict=True):
-        dx, dy = w.drive_direction
-        out.append(tuple(float(c) for c in r @ np.array([-dy, dx, 0.0])))
-    return out  # type: ignore[return-value]
-
-
 def wheel_share(vehicle: Vehicle) -> float:
     """One wheel's static share of the vehicle's weight, N."""
     return vehicle.total_mass * 9.81 / len(vehicle.wheels)

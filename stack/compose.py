@@ -16,6 +16,7 @@ import pydantic
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
+from schemas.messages import RunInfo
 from stack import dataflow
 from stack.node import Node, NodeContext
 
@@ -123,6 +124,17 @@ class Compose(Strict):
     @property
     def robot_name(self) -> str:
         return self.robot or self.name
+
+    def run_info(self, run_dir: Path) -> RunInfo:
+        """What run/start says, the same from the launcher and in one process: the run is its directory's name."""
+        return RunInfo(
+            run=run_dir.name,
+            robot=self.robot_name,
+            mode=self.mode,
+            seed=self.seed,
+            control_hz=self.rates.control_hz,
+            nodes=[n for _, _, n in self.node_ids()],
+        )
 
     def node_ids(self) -> list[tuple[str, int, str]]:
         """(service, index, node id) in start order."""

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from schemas.base import Message
-from schemas.messages import Event, RunInfo
+from schemas.messages import Event
 from stack import keys
 from stack.compose import Compose, build_node, finishers, owned_keys
 from stack.dataflow import Topic, foreign_entry, refused_event
@@ -29,7 +29,7 @@ class _Slot:
     node: Node
     gate: TickGate
     patterns: list[tuple[str, str]]  # (input name, relative key pattern)
-    out_keys: dict[str, tuple[str, tuple[str, ...]]]
+    out_keys: dict[str, str]  # output name -> relative key (stack.node.output_keys)
     tick: int = 0
 
 
@@ -115,17 +115,7 @@ def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None 
     try:
         for slot in slots:  # the lifecycle in the distributed run's order (stack.worker, stack.runner)
             slot.node.configure()
-        bus.deliver(
-            keys.RUN_START,
-            RunInfo(
-                run=compose.name,
-                robot=compose.robot_name,
-                mode=compose.mode,
-                seed=compose.seed,
-                control_hz=compose.rates.control_hz,
-                nodes=[n for _, _, n in compose.node_ids()],
-            ),
-        )
+        bus.deliver(keys.RUN_START, compose.run_info(run_dir))
         for slot in steppers:
             slot.node.activate()
         while bus.finished is None:

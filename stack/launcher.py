@@ -22,21 +22,18 @@ from typing import IO
 import zenoh
 
 from schemas.codec import SchemaError, decode, encode
-from schemas.messages import Event, RunInfo
-from stack import hosts, keys, security
+from schemas.messages import Event
+from stack import hosts, keys, logs, security
 from stack.children import die_with_parent, worker_env
+from stack.commands import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
 from stack.compose import Compose, finishers
 from stack.dataflow import refused_event
 from stack.node import EventBudget, make_event
 from stack.session import open_client, open_router
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 POLL_S = 0.02
 DRAIN_S = 0.2
-# After a fault the set keeps running, safely stopped, this long before it is stopped: the
-# supervisor's zero references and the drives' zero torque reach the motors and the recording
-# (stopping at once cut the run 13 ms after a kill, before the zero-torque tick was applied).
-FAULT_HOLD_S = 0.5
+FAULT_HOLD_S = 0.5  # a faulted set runs on, safely stopped, so its zero torque reaches the motors and the file
 
 
 _echo_lock = threading.Lock()
@@ -129,9 +126,7 @@ class Launcher:
                 signal.signal(s, handler)
         code, why = self.outcome or (EXIT_FAILED, "stopped")
         self.echo(f"holostep: {why}")
-        summary = self.run_dir / "summary.txt"
-        if summary.is_file():
-            self.echo(summary.read_text().rstrip())
+        logs.print_summary(self.run_dir, self.echo)
         return code
 
     def _local_nodes(self) -> list[tuple[str, int, str]]:
@@ -277,15 +272,7 @@ class Launcher:
         if self.host is not None and self.host != self.compose.primary_host():
             self.echo(f"holostep: all {len(nodes)} nodes ready; host {self.compose.primary_host()} starts the run")
             return
-        info = RunInfo(
-            run=self.run_dir.name,
-            robot=self.robot,
-            mode=self.compose.mode,
-            seed=self.compose.seed,
-            control_hz=self.compose.rates.control_hz,
-            nodes=nodes,
-        )
-        self.start_message = encode(info)
+        self.start_message = encode(self.compose.run_info(self.run_dir))
         self._put_start()
         self.echo(f"holostep: all {len(nodes)} nodes ready; run started ({self.compose.mode})")
 

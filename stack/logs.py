@@ -1,9 +1,12 @@
-"""One log format for every process: `key=value` fields a person and grep can both read."""
+"""One log format for every process: `key=value` fields a person and grep can both read; and the
+summary a run ends with, printed the same whichever way it ran."""
 
 from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Callable
+from pathlib import Path
 
 
 class KeyValueFormatter(logging.Formatter):
@@ -17,6 +20,13 @@ class KeyValueFormatter(logging.Formatter):
         if record.exc_info:
             line += "\n" + self.formatException(record.exc_info)
         return line
+
+
+def print_summary(run_dir: Path, echo: Callable[[str], None] = print) -> None:
+    """The run's summary.txt (its recorder wrote it), if the run got that far."""
+    summary = run_dir / "summary.txt"
+    if summary.is_file():
+        echo(summary.read_text().rstrip())
 
 
 def setup(node_id: str, level: int = logging.INFO) -> None:

@@ -11,9 +11,9 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
 from schemas.base import Message
 from schemas.messages import Event
@@ -75,7 +75,7 @@ class Input:
 
 @dataclass(frozen=True)
 class Output:
-    """An output key; placeholders other than `{i}` are filled from the message's fields."""
+    """An output key, relative to the namespace; `{i}` is the replica index."""
 
     name: str
     type: type[Message]
@@ -112,6 +112,15 @@ class NodeContext:
     def dt(self) -> float:
         """The control period, s."""
         return 1.0 / self.control_hz
+
+    def seconds(self, periods: float) -> float:
+        return periods / self.control_hz
+
+
+# One name for every node's realtime deadman, in control periods, so that it reads the same in each file.
+MaxAgePeriods = Annotated[
+    float, Field(gt=0, description="realtime deadman: an input older than this many control periods counts as missing")
+]
 
 
 class Node:

@@ -47,11 +47,7 @@ SHUTDOWN_GRACE_S = 3.0
 # Lockstep: a tick waited this long puts the last tick's outputs again (a tick takes milliseconds).
 RESEND_S = 0.5
 RESEND_EVENTS = EventBudget(in_full=20)
-# A SIGTERM the kernel hands to one of Zenoh's threads runs its Python handler only once the main
-# thread runs bytecode again, so the main thread never sleeps longer than this at a time; a lockstep
-# node whose router is gone gets no message to wake it (measured: a SIGTERM sent to a waiting drive's
-# Zenoh thread was acted on 0.43 s later with waits up to the lockstep timeout, 0.05 s with these).
-SIGNAL_CHECK_S = 0.25
+SIGNAL_CHECK_S = 0.25  # the longest wait of the main thread, which alone runs Python's signal handlers
 EXIT_STOP_TIMEOUT = 3
 
 
@@ -381,12 +377,9 @@ class LockstepRunner(NodeRunner):
                 resends += 1
 
     def _resend(self, k: int, missing: list[str], first: bool) -> None:
-        """Put the last tick's outputs again, the same bytes and sequence numbers. A put made
-        before this node had heard of a consumer's subscription is lost for good (a Zenoh
-        publisher sends only to subscribers it knows of, and the run's tokens say nothing about
-        that news), and the lockstep loop it feeds would stall until the timeout. A consumer that has it
-        already drops the copy: the gate keeps one message per key and tick, and drops ticks it
-        has consumed."""
+        """Put the last tick's outputs again, the same bytes and sequence numbers: a put made before this
+        node knew of a consumer's subscription is lost for good (docs/reliability.md, The runtime's
+        timings). A consumer that has it drops the copy: the gate keeps one message per key and tick."""
         if not self._last_puts:
             return
         for key, payload, encoding, seq in self._last_puts:

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import zenoh
 
+from lab.inspect import Recording
 from schemas.codec import decode
 from schemas.messages import Event, WheelStates
-from services.recorder.inspect import Recording
 from stack.session import open_client
 
 FAULT_LEVELS = ("error", "critical")

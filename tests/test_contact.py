@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from services.experiment.drawbar import experiment
+from lab.drawbar import experiment
 from services.sim.contact import S_B, burckhardt, friction_coefficient, slip_ratio
 from services.vehicle import load_vehicle
 from tests.helpers import ROOT

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from services.experiment.methods import METHODS
-from services.recorder.inspect import read
+from lab.inspect import read
+from lab.methods import METHODS
 from tests.helpers import ROOT, alive, holostep, pids, start_holostep, wait_for_line
 
 pytestmark = pytest.mark.slow

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from services.experiment.methods import METHODS
-from services.experiment.paper import _fine_grid
-from services.experiment.stats import climbability, firth_logit, mcnemar_exact, rate_ci
-from services.experiment.trials import Trial, job_for, track
-from services.recorder.inspect import Recording
+from lab.inspect import Recording
+from lab.methods import METHODS
+from lab.paper import _fine_grid
+from lab.stats import climbability, firth_logit, mcnemar_exact, rate_ci
+from lab.trials import Trial, job_for, track
 from tests.helpers import ROOT, holostep
 
 PAPER = ROOT / "compose/paper.yaml"

@@ -4,7 +4,7 @@ same whatever its height (what made the calibration's chance of a climb flat in 
 
 import pytest
 
-from services.experiment.faceload import TAU_CEILING, one
+from lab.faceload import TAU_CEILING, one
 from services.vehicle import load_vehicle
 
 VEHICLE = "compose/vehicles/paper-friction-limited.yaml"

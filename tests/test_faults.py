@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from services.recorder.inspect import read
+from lab.inspect import read
 from tests.faultlab import Latency, Probe, Row, from_recording, measure, table, write_report
 from tests.helpers import ROOT, alive, holostep, pids, start_holostep, wait_for_line
 

@@ -15,12 +15,12 @@ import can
 import pytest
 import yaml
 
+from lab.inspect import read
 from services.hwbridge import cia402
 from services.hwbridge.bus import open_bus
 from services.hwbridge.cia402 import Scaling, State
 from services.hwbridge.emulator import DriveEmulator, Motor
 from services.hwbridge.emulator import Settings as EmulatorSettings
-from services.recorder.inspect import read
 from stack.compose import ComposeError, load
 from stack.node import NodeContext
 from tests.helpers import ROOT, alive, pids, start_holostep, wait_for_line

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from services.experiment.ringing import ring_down_s
+from lab.ringing import ring_down_s
 from services.plant import PlantSample
 from services.sim.plant import SimPlant
 from services.sim.scene import Scene, StartPerturbation
@@ -198,7 +198,7 @@ def test_two_plants_in_one_process_do_not_interfere(vehicle):
 
 
 def ring_downs(vehicle: Vehicle, height: float = STEP) -> dict[str, float]:
-    """Per group, the pitch-rate ring-down after it climbs (services.experiment.ringing), up to the
+    """Per group, the pitch-rate ring-down after it climbs (lab.ringing), up to the
     moment the next group meets the face; groups with under 1 s before that are left out."""
     scene = Scene(kind="step", step_height=height, step_distance=0.6)
     plant = started(vehicle, scene)

@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from services.recorder.inspect import read  # noqa: E402
+from lab.inspect import read  # noqa: E402
 from services.vehicle import flat_wheel_speeds, load_vehicle, wheel_positions, wheel_speeds  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -11,7 +11,7 @@ from services import dataflow as df
 from services.drive.controller import ControllerSettings, WheelController
 from services.drive.mtte import MtteSettings, TransmissibleTorque
 from services.vehicle import load_vehicle, wheel_inertia
-from stack.node import Input, Node, NodeContext, Output
+from stack.node import Input, MaxAgePeriods, Node, NodeContext, Output
 
 ROLE = df.DRIVE
 # how long the deadman holds the loop's state: past the longest stall measured beside two busy
@@ -24,7 +24,7 @@ class Settings(BaseModel):
     kp: float = Field(10.0, ge=0, description="N m per m/s of rim speed error")
     ki: float = Field(100.0, ge=0, description="N m per m of integrated rim speed error")
     torque_limit: float | None = Field(None, gt=0, description="N m; default: the vehicle's motor limit")
-    max_age_periods: float = Field(3.0, gt=0, description="realtime deadman: state/reference age, control periods")
+    max_age_periods: MaxAgePeriods = 3.0
     apply_c: Literal["torque", "reference"] = Field(
         "torque",
         description="where the estimator's factor acts: 'torque', on the loop's output (eq. 5 as printed); "
@@ -64,7 +64,7 @@ class DriveAgent(Node):
         self.controller = WheelController(gains, dt)
         share = vehicle.total_mass / len(vehicle.wheels)  # kg: the mass a wheel accelerates, its static share
         self.cap = TransmissibleTorque(s.mtte, free, share, self.radius, dt) if s.traction == "mtte" else None
-        age = s.max_age_periods * dt
+        age = ctx.seconds(s.max_age_periods)
         self.hold_ticks = round(HOLD_S / dt)
         self.fresh_tick: int | None = None  # the last tick the loop ran on fresh inputs
         self.inputs = [

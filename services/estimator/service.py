@@ -11,7 +11,7 @@ from schemas.messages import SlipEstimate, WheelCommand
 from services import dataflow as df
 from services.estimator.core import EstimatorSettings, SlipEstimator
 from services.vehicle import load_vehicle
-from stack.node import Input, Node, NodeContext, Output
+from stack.node import Input, MaxAgePeriods, Node, NodeContext, Output
 
 ROLE = df.ESTIMATOR
 
@@ -21,9 +21,10 @@ class Settings(EstimatorSettings):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     preset: Literal["conditioned", "literal"] = "conditioned"
+    max_age_periods: MaxAgePeriods = 3.0  # the drives' reports
 
     def core(self) -> EstimatorSettings:
-        fields = self.model_dump(exclude={"preset"})
+        fields = self.model_dump(exclude={"preset", "max_age_periods"})
         if self.preset == "literal":
             return EstimatorSettings.literal(method=self.method, sign=self.sign)
         return EstimatorSettings(**fields)
@@ -35,7 +36,7 @@ class EstimatorNode(Node):
         n = len(load_vehicle(ctx.vehicle).wheels)
         self.settings = ctx.settings.core()
         self.core = SlipEstimator(self.settings, n, ctx.dt)
-        age = 3.0 / ctx.control_hz
+        age = ctx.seconds(ctx.settings.max_age_periods)
         self.inputs = [Input.of(df.FLOW, df.WHEEL_COMMAND, ROLE, "reports", count=n, trigger=True, max_age=age)]
         self.outputs = [Output.of(df.SLIP_ESTIMATE, "estimate")]
 

@@ -38,8 +38,8 @@ from services.hwbridge import cia402
 from services.hwbridge.bus import open_bus
 from services.hwbridge.cia402 import State
 from services.hwbridge.realtime import raise_priority
-from services.hwbridge.service import Settings as BridgeSettings
-from services.hwbridge.service import node_ids
+from services.hwbridge.settings import Settings as BridgeSettings
+from services.hwbridge.settings import node_ids
 from services.vehicle import load_vehicle
 from stack.node import Node, NodeContext
 

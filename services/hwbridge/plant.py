@@ -31,7 +31,6 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import can
 import canopen
@@ -41,11 +40,9 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from services.hwbridge import cia402
 from services.hwbridge.bus import open_bus
 from services.hwbridge.cia402 import Scaling, State
+from services.hwbridge.settings import LinkEncoder, Settings
 from services.plant import BodySample, PlantSample, WheelSample
 from stack.node import NodeStartError
-
-if TYPE_CHECKING:
-    from services.hwbridge.service import LinkEncoder, Settings
 
 NMT_START, NMT_PRE_OPERATIONAL = 0x01, 0x80
 log = logging.getLogger("holostep.hwbridge")

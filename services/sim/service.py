@@ -3,21 +3,21 @@
 from __future__ import annotations
 
 import pydantic
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict
 
 from services import dataflow as df
 from services.plant_node import PlantNode
 from services.sim.scene import Scene
 from services.vehicle import VehicleFileError, load_vehicle
 from stack.compose import describe_all
-from stack.node import Node, NodeContext
+from stack.node import MaxAgePeriods, Node, NodeContext
 
 ROLE = df.PLANT
 
 
 class Settings(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    command_max_age_periods: float = Field(3.0, gt=0, description="realtime deadman: command age, control periods")
+    max_age_periods: MaxAgePeriods = 3.0  # the wheels' commands
 
 
 def check(compose) -> None:
@@ -52,5 +52,5 @@ def build(ctx: NodeContext) -> Node:
         control_hz=int(ctx.control_hz),
         seed=ctx.seed,
     )
-    max_age = ctx.settings.command_max_age_periods / ctx.control_hz
+    max_age = ctx.seconds(ctx.settings.max_age_periods)
     return PlantNode(ctx, plant, len(vehicle.wheels), max_age, vehicle.motor.torque_limit)

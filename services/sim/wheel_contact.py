@@ -1,6 +1,6 @@
 """Each wheel's normal force and slip from Bullet's contacts, and its friction set from the curve.
 
-One place for both the vehicle (services.sim.plant) and the drawbar rig (services.experiment.drawbar),
+One place for both the vehicle (services.sim.plant) and the drawbar rig (lab.drawbar),
 so the rig checks the very code the vehicle runs on. A wheel link's local z axis is its axle.
 """
 

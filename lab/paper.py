@@ -4,7 +4,7 @@ For each method: a coarse scan (30 mm apart, a few seeds) finds where climbs tur
 then a 10 mm grid around that transition is run with `seeds` fresh seeded starts per height (the
 calibration uses seeds 1-8; these start at JUDGE_SEED). P(climb | h) is fitted by logistic
 regression and h50, the height climbed with probability 0.5, gets a 95 % bootstrap interval
-(services.experiment.stats). Every method also runs the same seeds on the 125 mm step, for the
+(lab.stats). Every method also runs the same seeds on the 125 mm step, for the
 paper's slip figures (filtered, services.recorder.slip_metrics) and for exact paired tests
 against the standard controller on the trials both ran.
 """
@@ -21,20 +21,16 @@ from typing import Any
 import numpy as np
 from scipy import stats as sps
 
-from services.experiment.cluster import Runner
-from services.experiment.methods import METHODS
-from services.experiment.stats import climbability, mcnemar_exact, rate_ci
-from services.experiment.trials import Trial, job_for
+from lab.cluster import Runner
+from lab.methods import METHODS
+from lab.report import write_report
+from lab.stats import climbability, mcnemar_exact, rate_ci
+from lab.targets import SLIP_HEIGHT
+from lab.trials import Trial, job_for
 from services.vehicle import load_vehicle, wheel_share
 from stack.compose import load
 
-PAPER = {
-    "standard": {"peak_slip": 1.0, "mean_slip": None, "max_step_m": 0.125},
-    "proposed": {"peak_slip": 0.68, "mean_slip": 0.37, "max_step_m": 0.182},
-}
-WHEEL_DIAMETER_M = 0.132
-SLIP_HEIGHT = 0.125
-JUDGE_SEED = 1000  # fresh seeds for judging; calibration uses services.experiment.calibrate.SEEDS (1-8)
+JUDGE_SEED = 1000  # fresh seeds for judging; calibration uses lab.calibrate.SEEDS (1-8)
 COARSE = tuple(round(0.065 + 0.03 * k, 3) for k in range(7))  # 65 ... 245 mm
 FINE_STEP = 0.010
 FINE_HALF = 1  # heights either side of the transition
@@ -165,8 +161,6 @@ def experiment(
     (out / "results.json").write_text(json.dumps(result, indent=2) + "\n")
     figures = {m: next((r for r in at_125[m] if "figure" in r), None) for m in methods}
     (out / "figures.json").write_text(json.dumps(figures) + "\n")  # what `experiment report` redraws from
-    from services.experiment.report import write_report
-
     write_report(out, result, figures)
     return result
 
@@ -180,7 +174,7 @@ def _fine_grid(coarse: list[dict[str, Any]]) -> list[float]:
     elif not any(y):
         centre = min(h)
     else:
-        from services.experiment.stats import firth_logit
+        from lab.stats import firth_logit
 
         centre = min(max(firth_logit(h, y).h50, min(h)), max(h))
     mid = _rounded(centre)

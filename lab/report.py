@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from services.experiment.paper import PAPER, SLIP_HEIGHT, WHEEL_DIAMETER_M
-from services.experiment.trials import STALL_S, START_POSITION_SIGMA, START_YAW_SIGMA, TIME_LIMIT_S
-from services.recorder.inspect import pyplot, save
+from lab.inspect import pyplot, save
+from lab.targets import PAPER, SLIP_HEIGHT, WHEEL_DIAMETER_M
+from lab.trials import STALL_S, START_POSITION_SIGMA, START_YAW_SIGMA, TIME_LIMIT_S
 
 GOAL_RATIO = 182 / 125  # the paper's highest-step gain
 GOAL_PEAK, GOAL_MEAN = 0.68, 0.37

@@ -16,8 +16,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from services.experiment.methods import METHODS
-from services.recorder.inspect import read
+from lab.inspect import read
+from lab.methods import METHODS
 from stack import inprocess
 from stack.compose import Compose, load
 
@@ -28,17 +28,16 @@ STALL_S = 3.0  # s without progress ends a trial as failed (supervisor.stall_s)
 FIGURE_EVERY = 4  # ticks between the points kept for figures
 
 
-REPORTING = ("calibrate.py", "cluster.py", "drawbar.py", "paper.py", "report.py", "ringing.py", "stats.py")
+IN_TRIAL = ("inspect.py", "methods.py", "trials.py")  # the lab's modules a trial runs and measures with
 
 
 def _code_hash() -> bytes:
-    """SHA-256 over every Python source of the packages a trial runs, in path order; the experiment's
-    planning and reporting modules run around the trials, not in them, and are left out."""
-    root = Path(__file__).resolve().parents[2]
+    """SHA-256 over every Python source a trial runs, in path order: the runtime, the services, the
+    schemas and the lab's trial modules; the lab's planning and reporting run around the trials."""
+    root = Path(__file__).resolve().parents[1]
+    lab = [root / "lab" / name for name in IN_TRIAL]
     h = hashlib.sha256()
-    for path in sorted(p for pkg in ("services", "stack", "schemas") for p in (root / pkg).rglob("*.py")):
-        if path.parent.name == "experiment" and path.name in REPORTING:
-            continue
+    for path in sorted([*(p for pkg in ("services", "stack", "schemas") for p in (root / pkg).rglob("*.py")), *lab]):
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
     return h.digest()
 

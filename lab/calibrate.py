@@ -1,13 +1,13 @@
 """`holostep experiment calibrate`: a vehicle of a chosen regime whose standard controller climbs
 125 mm with probability 0.5, found on the standard controller only, on calibration seeds.
 
-The regime is tau_max / (mu N r) at the face (services.experiment.paper.regime): above 1 a wheel's
+The regime is tau_max / (mu N r) at the face (lab.paper.regime): above 1 a wheel's
 motor can spin it (friction limits the climb), below 1 the motor stalls first (torque limits it).
 Calibration keeps that ratio fixed and scales grip and torque together, mu_peak and mu_sliding by
 s and tau_max with them, searching s until the standard's h50 is within TOLERANCE of 125 mm: a
 geometric bisection until both ends of the bracket have a fitted h50, then the interpolation
 between them (regula falsi), since h50 rises steeply over a few per cent of grip near the target.
-Judging runs never use these seeds (services.experiment.paper.JUDGE_SEED).
+Judging runs never use these seeds (lab.paper.JUDGE_SEED).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from typing import Any
 
 import yaml
 
-from services.experiment.cluster import Runner
-from services.experiment.stats import climbability
-from services.experiment.trials import Trial, job_for
+from lab.cluster import Runner
+from lab.stats import climbability
+from lab.trials import Trial, job_for
 from services.vehicle import Vehicle, load_vehicle, wheel_share
 
 TARGET, TOLERANCE = 0.125, 0.005

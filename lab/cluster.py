@@ -21,7 +21,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from services.experiment.trials import Job, run_job
+from lab.trials import Job, run_job
 
 
 class Runner:
