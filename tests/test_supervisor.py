@@ -29,7 +29,7 @@ def step(node, tick, t, estop=None, resume=None, **kw):
 def test_references_follow_the_twist_after_the_ramp(tmp_path):
     node, _ = supervisor(tmp_path, twist=[0.2, 0.1, 0.3], ramp_s=0.5)
     out = step(node, 200, 1.0)
-    want = flat_wheel_speeds(node.vehicle, 0.2, 0.1, 0.3)
+    want = flat_wheel_speeds(node.mission.vehicle, 0.2, 0.1, 0.3)
     assert out["ref"].v_ref == pytest.approx(want)
     half = step(node, 201, 0.25)  # a quarter second in: half the ramp
     assert half["ref"].v_ref == pytest.approx([v / 2 for v in want])
@@ -118,7 +118,7 @@ def test_a_restarted_drive_leaves_a_safe_stop_that_only_a_resume_ends(tmp_path):
     assert out["status"].phase == "driving" and "run.resumed" in [k for k, _, _ in events]
     assert all(v == 0.0 for v in out["ref"].v_ref), "the start ramp runs again from the resume"
     later = step(node, 402, 1.76)  # half the ramp after the resume
-    want = flat_wheel_speeds(node.vehicle, 0.1, 0.0, 0.0)
+    want = flat_wheel_speeds(node.mission.vehicle, 0.1, 0.0, 0.0)
     assert later["ref"].v_ref == pytest.approx(want)
 
 
@@ -131,7 +131,7 @@ def test_an_estop_is_not_resumable(tmp_path):
 
 def test_backward_drives_toward_negative_x(tmp_path):
     node, _ = supervisor(tmp_path, "compose/step125.yaml", sets=["scene.direction=backward"])
-    vehicle = node.vehicle
+    vehicle = node.mission.vehicle
     out = step(node, 400, 2.0)
     assert out["ref"].v_ref == pytest.approx(flat_wheel_speeds(vehicle, -0.25, 0.0, 0.0))
 
@@ -163,7 +163,7 @@ def test_a_straight_mission_holds_its_line_and_an_open_loop_one_does_not(tmp_pat
         node.step(0, {"body": first, "estop": None, "command": None, "resume": None})
         later = BodyState(tick=1, t=0.5, link_angles=None, pitch=0.0, roll=0.0, pose=[0.1, 0, 0.2, *turned])
         out = node.step(1, {"body": later, "estop": None, "command": None, "resume": None})
-        want = flat_wheel_speeds(node.vehicle, 0.25, 0.0, want_wz)
+        want = flat_wheel_speeds(node.mission.vehicle, 0.25, 0.0, want_wz)
         assert out["ref"].v_ref == pytest.approx(want)
 
 
@@ -174,4 +174,4 @@ def test_an_operator_twist_is_not_corrected(tmp_path):
         pose = [0.0, 0.0, 0.2, 0.0, 0.0, math.sin(psi / 2), math.cos(psi / 2)]
         b = BodyState(tick=tick, t=0.5 * tick, link_angles=None, pitch=0.0, roll=0.0, pose=pose)
         out = node.step(tick, {"body": b, "estop": None, "command": cmd, "resume": None})
-    assert out["ref"].v_ref == pytest.approx(flat_wheel_speeds(node.vehicle, 0.1, 0.0, 0.3))
+    assert out["ref"].v_ref == pytest.approx(flat_wheel_speeds(node.mission.vehicle, 0.1, 0.0, 0.3))
