@@ -27,6 +27,8 @@ import signal
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import pytest
 import zenoh
@@ -147,6 +149,93 @@ def hold_absurd_commands(pubs: dict, clamped: list[Event]) -> int:
     return puts
 
 
+@dataclass
+class Watch:
+    """What the stack tells during the fuzz, heard on its event keys and the plant's states."""
+
+    stopped: dict[str, Event] = field(default_factory=dict)
+    crashed: list[Event] = field(default_factory=list)
+    clamped: list[Event] = field(default_factory=list)
+    loads: list[float] = field(default_factory=list)
+    last_count: dict[tuple[str, str], int] = field(default_factory=dict)  # (node, key): highest refusal count told
+
+    def on_event(self, sample: zenoh.Sample) -> None:
+        if str(sample.key_expr).endswith("/fuzz"):
+            return  # the burst's own, mostly invalid
+        ev = decode(sample.payload.to_bytes(), sample.encoding, Event)
+        if ev.kind == "node.stopped":
+            self.stopped[ev.source] = ev
+        elif ev.kind == "node.crashed":
+            self.crashed.append(ev)
+        elif ev.kind == "input.rejected":
+            where = (ev.source, ev.data["key"])
+            self.last_count[where] = max(self.last_count.get(where, 0), ev.data["count"])
+        elif ev.kind == "command.clamped":
+            self.clamped.append(ev)
+
+    def on_state(self, sample: zenoh.Sample) -> None:
+        """The plant's states, and the fuzz's own that parse (small values: they cannot hide a breach)."""
+        with contextlib.suppress(SchemaError):
+            self.loads.extend(decode(sample.payload.to_bytes(), sample.encoding, WheelStates).load)
+
+    def told_all(self, want: dict[str, Counter]) -> bool:
+        """Every node has told its final refusal count on every key (the padding makes each one told)."""
+        return all(self.last_count.get((node, key), 0) >= n for node, c in want.items() for key, n in c.items())
+
+
+@dataclass
+class Burst:
+    sent_s: float  # the burst's own duration
+    caught_up_s: float  # from its start until every node had told every refusal
+    held_puts: int  # absurd commands put after it, until the plant logged a clamp
+    running: list[str]  # the nodes alive at the end of it
+
+
+def fuzz(
+    endpoints: list[str],
+    types: dict,
+    payloads: list[Payload],
+    children: dict[str, int],
+    watch: Watch,
+    stop: Callable[[], None],
+) -> Burst:
+    """Send the burst, wait on the nodes' own counts until each has told all of it, hold absurd
+    commands on every wheel until the plant has clamped one, then `stop` the run while still
+    listening: each node's final counts come in its node.stopped."""
+    want = expected_refusals(payloads, types, children)
+    session = open_client(endpoints)
+    subs = [
+        session.declare_subscriber(f"{NS}/event/**", watch.on_event),
+        session.declare_subscriber(f"{NS}/wheels/state", watch.on_state),
+    ]
+    pubs = {
+        rel: session.declare_publisher(
+            f"{NS}/{rel}", congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
+        )
+        for rel in types
+    }
+    try:
+        time.sleep(1.0)
+        started = time.monotonic()
+        for p in payloads:
+            pubs[p.key].put(p.data, encoding=zenoh.Encoding(p.encoding))
+        sent_s = time.monotonic() - started
+        # the recorder works through the burst seconds after it was sent, behind every node's events about it
+        while not watch.told_all(want) and time.monotonic() - started < CATCH_UP_S:
+            time.sleep(0.1)
+        caught_up_s = time.monotonic() - started
+        held_puts = hold_absurd_commands(pubs, watch.clamped)
+        running = [n for n, pid in children.items() if alive(pid)]
+        stop()
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        for pub in pubs.values():
+            pub.undeclare()
+        session.close()
+    return Burst(sent_s, caught_up_s, held_puts, running)
+
+
 def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_motor(tmp_path, reap):
     limit = load_vehicle(ROOT / "compose/vehicles/default.yaml").motor.torque_limit
     types = keys_of_default_set()
@@ -165,99 +254,46 @@ def test_ten_thousand_bad_payloads_crash_nothing_are_counted_and_never_reach_a_m
     children = pids(tmp_path)
     payloads = padded(generate(COUNT), types, children)
     endpoints = json.loads((tmp_path / "router.json").read_text())["endpoints"]
-    session = open_client(endpoints)
-    stopped: dict[str, Event] = {}
-    crashed: list[Event] = []
-    clamped: list[Event] = []
-    loads: list[float] = []
-    last_count: dict[tuple[str, str], int] = {}  # (node, key): the highest refusal count its events told
-    want = expected_refusals(payloads, types, children)
+    watch = Watch()
 
-    def on_event(sample: zenoh.Sample) -> None:
-        if str(sample.key_expr).endswith("/fuzz"):
-            return  # the burst's own, mostly invalid
-        ev = decode(sample.payload.to_bytes(), sample.encoding, Event)
-        if ev.kind == "node.stopped":
-            stopped[ev.source] = ev
-        elif ev.kind == "node.crashed":
-            crashed.append(ev)
-        elif ev.kind == "input.rejected":
-            where = (ev.source, ev.data["key"])
-            last_count[where] = max(last_count.get(where, 0), ev.data["count"])
-        elif ev.kind == "command.clamped":
-            clamped.append(ev)
-
-    def on_state(sample: zenoh.Sample) -> None:
-        """The plant's states, and the fuzz's own that parse (small values: they cannot hide a breach)."""
-        with contextlib.suppress(SchemaError):
-            loads.extend(decode(sample.payload.to_bytes(), sample.encoding, WheelStates).load)
-
-    subs = [
-        session.declare_subscriber(f"{NS}/event/**", on_event),
-        session.declare_subscriber(f"{NS}/wheels/state", on_state),
-    ]
-    pubs = {
-        rel: session.declare_publisher(
-            f"{NS}/{rel}", congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
-        )
-        for rel in types
-    }
-    try:
-        time.sleep(1.0)
-        started = time.monotonic()
-        for p in payloads:
-            pubs[p.key].put(p.data, encoding=zenoh.Encoding(p.encoding))
-        sent_s = time.monotonic() - started
-
-        # The recorder works through the burst seconds after it was sent, behind every node's events
-        # about it; the padding makes every node's final count per key one that it tells.
-        def told_all() -> bool:
-            return all(last_count.get((node, key), 0) >= n for node, c in want.items() for key, n in c.items())
-
-        while not told_all() and time.monotonic() - started < CATCH_UP_S:
-            time.sleep(0.1)
-        caught_up_s = time.monotonic() - started
-        held_puts = hold_absurd_commands(pubs, clamped)
-        running = [n for n, pid in children.items() if alive(pid)]
+    def stop() -> None:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
         pump.join(timeout=10)
-        out = "".join(lines)
-    finally:
-        for sub in subs:
-            sub.undeclare()
-        for pub in pubs.values():
-            pub.undeclare()
-        session.close()
-    assert running == list(children), (
-        f"died during the fuzz: {set(children) - set(running)}; "
+
+    burst = fuzz(endpoints, types, payloads, children, watch, stop)
+    out = "".join(lines)
+    assert burst.running == list(children), (
+        f"died during the fuzz: {set(children) - set(burst.running)}; "
         + "".join(line for line in lines if "holostep:" in line or "critical" in line)[-3000:]
     )
     assert proc.returncode == 130, out[-3000:]
-    assert crashed == [], crashed
-    assert set(stopped) == set(children), f"no node.stopped from {set(children) - set(stopped)}"
+    assert watch.crashed == [], watch.crashed
+    assert set(watch.stopped) == set(children), f"no node.stopped from {set(children) - set(watch.stopped)}"
 
     kinds = Counter(p.kind for p in payloads)
     refused = sum(not accepted_as(p, types[p.key]) for p in payloads)
-    got = {node: Counter(ev.data["rejected"]) for node, ev in stopped.items()}
+    want = expected_refusals(payloads, types, children)
+    got = {node: Counter(ev.data["rejected"]) for node, ev in watch.stopped.items()}
     wrong = {node: (sum(got[node].values()), sum(want[node].values())) for node in children if got[node] != want[node]}
     assert not wrong, (  # every node's, so that one lagging node is told from a burst that reached no one
-        f"refusals counted / sent per node: {wrong}; caught up {caught_up_s:.1f} s after the burst; "
+        f"refusals counted / sent per node: {wrong}; caught up {burst.caught_up_s:.1f} s after the burst; "
         + "; ".join(f"{node}: counted {dict(got[node])}, sent {dict(want[node])}" for node in wrong)
     )
 
+    loads, clamped = watch.loads, watch.clamped
     assert all(math.isfinite(v) and abs(v) <= limit for v in loads), "a torque beyond the motor limit was applied"
     extreme_cmds = [p for p in payloads if p.kind == "extreme" and p.key.endswith("/command")]
     assert extreme_cmds, "the burst sent no absurd torque command"
-    assert clamped, f"absurd torques held on every wheel for {HOLD_S:g} s ({held_puts} puts); the plant logged no clamp"
+    assert clamped, f"absurd torques held on every wheel for {HOLD_S:g} s ({burst.held_puts} puts); no clamp logged"
     assert all(abs(ev.data["applied"]) in (0.0, limit) for ev in clamped)
     total = {node: sum(c.values()) for node, c in got.items()}
     print(
-        f"\nfuzz: {len(payloads)} payloads ({COUNT} and the padding) sent in {sent_s:.1f} s, "
-        f"every node through them {caught_up_s:.1f} s after; "
+        f"\nfuzz: {len(payloads)} payloads ({COUNT} and the padding) sent in {burst.sent_s:.1f} s, "
+        f"every node through them {burst.caught_up_s:.1f} s after; "
         f"over {len(types)} keys, {refused} invalid for their key's type; "
         f"by class {dict(kinds)}\nrefusals counted per node {total}\n"
         f"plant clamps logged: {len(clamped)} (last count {clamped[-1].data['count']}; "
-        f"{held_puts} held absurd commands after the burst); "
+        f"{burst.held_puts} held absurd commands after the burst); "
         f"{len(loads)} wheel states heard, max |applied torque| {max(map(abs, loads)):.3f} N m (limit {limit:g})"
     )
