@@ -68,4 +68,6 @@ FLOW = Dataflow(
     ),
     watchers=(RECORDER,),
     finisher=SUPERVISOR,  # the mission ends a run; a run.finished from anyone else is refused
+    # the plant advances the physics one control period a step, and the drives close the torque loop on it
+    every_tick=(PLANT, DRIVE),
 )

@@ -8,6 +8,7 @@ optional `check(compose)`), so a typo anywhere still fails before a process star
 from __future__ import annotations
 
 import importlib
+from dataclasses import replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Literal
@@ -18,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.messages import RunInfo
 from stack import dataflow
-from stack.node import Node, NodeContext
+from stack.node import Input, Node, NodeContext
 
 
 class ComposeError(Exception):
@@ -37,6 +38,9 @@ class Restart(Strict):
 class Service(Strict):
     module: str = Field(description="python module with Settings and build(ctx)")
     replicas: int = Field(1, ge=1, le=64)
+    period: int = Field(
+        1, ge=1, le=1000, description="control ticks between its steps; its consumers read its newest step"
+    )
     settings: dict[str, Any] = Field(default_factory=dict)
     restart: Restart = Field(default_factory=Restart)
     host: str = "local"
@@ -220,6 +224,8 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
                 check(compose)
             except ValueError as exc:
                 problems += [f"{path}: {line}" for line in str(exc).splitlines()]
+    if compose is not None:
+        problems += [f"{path}: {line}" for line in period_problems(compose, roles)]
     if valid and compose is not None and compose.dataflow is not None and len(roles) == len(compose.services):
         # the whole set's wiring: not judged on a file with services left out
         problems += [f"{path}: {line}" for line in flow_problems(compose.dataflow, roles)]
@@ -258,6 +264,39 @@ def flow_problems(module: str, roles: dict[str, tuple[str | None, int]]) -> list
     return [*wrong, *dataflow.graph(flow, roles).missing]
 
 
+def period_problems(compose: Compose, roles: dict[str, tuple[str | None, int]]) -> list[str]:
+    """Services of one role must step alike: their consumers read the role's keys at one period."""
+    by_role: dict[str, dict[str, int]] = {}
+    for name, (role, _) in roles.items():
+        if role is not None:
+            by_role.setdefault(role, {})[name] = compose.services[name].period
+    try:
+        fixed = set(dataflow.load_flow(compose.dataflow).every_tick) if compose.dataflow else set()
+    except (ImportError, ValueError):
+        fixed = set()  # flow_problems says why
+    problems = [
+        f"services.{n}.period: {p}, but {role} steps every control tick (period 1) in {compose.dataflow}"
+        for role, periods in by_role.items()
+        if role in fixed
+        for n, p in periods.items()
+        if p != 1
+    ]
+    return problems + [
+        f"services: {', '.join(f'{n}.period {p}' for n, p in periods.items())}: one role ({role}), one period"
+        for role, periods in by_role.items()
+        if len(set(periods.values())) > 1
+    ]
+
+
+def role_periods(compose: Compose) -> dict[str, int]:
+    """Each role's period, as its services declare it (load has checked they agree)."""
+    return {
+        role: svc.period
+        for name, svc in compose.services.items()
+        if (role := service_role(compose, name)) is not None
+    }
+
+
 def finishers(compose: Compose) -> set[str] | None:
     """The node ids whose run.finished ends the run: the declared finisher role's; None without one."""
     if compose.dataflow is None:
@@ -281,7 +320,7 @@ def process_graph(compose: Compose) -> dataflow.Graph:
     if compose.dataflow is None:
         raise ComposeError(f"{compose.source}: no dataflow declared (add `dataflow: services.dataflow`)")
     roles = {name: (service_role(compose, name), svc.replicas) for name, svc in compose.services.items()}
-    return dataflow.graph(dataflow.load_flow(compose.dataflow), roles)
+    return dataflow.graph(dataflow.load_flow(compose.dataflow), roles, role_periods(compose))
 
 
 def role_of(module: ModuleType) -> str | None:
@@ -310,8 +349,18 @@ def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Nod
         vehicle=compose.vehicle,
         scene=compose.scene,
         restarted=frozenset(n for n, s in compose.services.items() if s.restart.policy == "on-failure"),
+        period=spec.period,
     )
-    return module.build(ctx)
+    node = module.build(ctx)
+    periods = role_periods(compose)  # the runtime's to know: a node declares only what it reads
+    node.inputs = [_at_period(inp, periods.get(inp.producer, 1)) for inp in node.inputs]
+    return node
+
+
+def _at_period(inp: Input, period: int) -> Input:
+    """The input of a producer stepping every `period` ticks; its realtime deadman counts the producer's
+    periods, or a slower producer's every message would be stale before its next."""
+    return replace(inp, period=period, max_age=None if inp.max_age is None else inp.max_age * period)
 
 
 def service_module(path: Path, name: str, svc: Service) -> ModuleType:

@@ -53,6 +53,7 @@ class Dataflow:
     uses: tuple[Use, ...]
     watchers: tuple[str, ...] = ()  # roles that see every node's outputs as telemetry instead of edges
     finisher: str | None = None  # the role whose run.finished event ends a run: the mission's owner
+    every_tick: tuple[str, ...] = ()  # roles that must step every control tick (period 1)
 
     def __post_init__(self) -> None:
         keys = [t.key for t in self.topics]
@@ -159,8 +160,11 @@ def load_flow(module: str) -> Dataflow:
     return flow
 
 
-def graph(flow: Dataflow, services: dict[str, tuple[str | None, int]]) -> Graph:
-    """The process set's nodes and edges. `services` maps each service to (its role, its replicas)."""
+def graph(
+    flow: Dataflow, services: dict[str, tuple[str | None, int]], periods: dict[str, int] | None = None
+) -> Graph:
+    """The process set's nodes and edges. `services` maps each service to (its role, its replicas);
+    `periods` gives a role's period where the set runs it slower than every tick."""
     nodes = []
     by_role: dict[str, list[tuple[str, int]]] = {}
     for name, (role, replicas) in services.items():
@@ -181,10 +185,11 @@ def graph(flow: Dataflow, services: dict[str, tuple[str | None, int]]) -> Graph:
             what = f"{topic.key} ({topic.type.__name__})"
             missing.append(f"services.{names} ({use.consumer}) consumes {what}, but no service is the {topic.producer}")
             continue
+        period = topic.period if topic.period is None else (periods or {}).get(topic.producer, topic.period)
         for source, i in producers:
             key = topic.key.replace("{i}", str(i))
             for target, _ in consumers:
-                edges.append(Edge(source, target, key, topic.type.__name__, topic.period, use.delay, use.latest))
+                edges.append(Edge(source, target, key, topic.type.__name__, period, use.delay, use.latest))
     if any(e.source == OPERATOR for e in edges):
         nodes.append(Node(OPERATOR, OPERATOR, OPERATOR))
     return Graph(nodes, edges, missing)

@@ -13,8 +13,9 @@ from stack.node import Input
 class TickGate:
     """Holds arrived inputs and says when tick k may step.
 
-    Tick k needs, for every waited input, its message(s) of tick k - delay; for
-    k - delay < 0 there is none to wait for and the node gets None (or []).
+    Tick k needs, for every waited input, its message(s) of tick k - delay, or for a producer that
+    steps every `period` ticks its newest step at or before it (`wants`); for k - delay < 0 there is
+    none to wait for and the node gets None (or []).
     """
 
     def __init__(self, inputs: list[Input], lockstep: bool = True) -> None:
@@ -32,7 +33,7 @@ class TickGate:
         latest = self._latest[name]
         latest[key] = (time.monotonic(), msg)
         tick = getattr(msg, "tick", None)
-        if self.lockstep and inp.waited and tick is not None and tick + inp.delay >= self.floor:
+        if self.lockstep and inp.waited and tick is not None and tick + inp.delay + inp.period > self.floor:
             self._by_tick[name].setdefault(tick, {})[key] = msg
         fires = inp.trigger and (
             inp.count == 1
@@ -42,10 +43,16 @@ class TickGate:
             self.trigger_tick = tick
         return fires
 
+    @staticmethod
+    def wants(inp: Input, k: int) -> int:
+        """The producer's tick that tick k reads: k - delay, down to the producer's last step."""
+        t = k - inp.delay
+        return t - t % inp.period if t >= 0 else t
+
     def missing(self, k: int) -> list[str]:
         out = []
         for name, inp in self.inputs.items():
-            want = k - inp.delay
+            want = self.wants(inp, k)
             if not inp.waited or want < 0:
                 continue
             if len(self._by_tick[name].get(want, {})) < inp.count:
@@ -56,16 +63,17 @@ class TickGate:
         return not self.missing(k)
 
     def take(self, k: int) -> dict[str, Any]:
-        """Inputs of tick k, removing what no later tick needs."""
+        """Inputs of tick k, removing what no later tick needs: a message of tick t serves the ticks
+        from t + delay to t + delay + period - 1."""
         out: dict[str, Any] = {}
         for name, inp in self.inputs.items():
             if not inp.waited:
                 out[name] = self._latest_value(inp)
                 continue
-            got = self._by_tick[name].pop(k - inp.delay, {})
-            out[name] = _shape(inp, got)
-            for old in [t for t in self._by_tick[name] if t < k - inp.delay]:
-                del self._by_tick[name][old]
+            held = self._by_tick[name]
+            out[name] = _shape(inp, held.get(self.wants(inp, k), {}))
+            for old in [t for t in held if t + inp.delay + inp.period <= k + 1]:
+                del held[old]
         self.floor = k + 1
         return out
 

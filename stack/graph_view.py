@@ -18,7 +18,7 @@ def text(g: Graph) -> str:
     service = {n.id: n.service for n in g.nodes}
     groups: dict[tuple, set[str]] = defaultdict(set)
     for e in g.edges:
-        every = "when sent" if e.period is None else f"every {e.period} tick"
+        every = "when sent" if e.period is None else ("every tick" if e.period == 1 else f"every {e.period} ticks")
         when = "newest, not waited for" if e.latest else f"delay {e.delay}"
         groups[(service[e.source], service[e.target], e.type, every, when)].add(e.key)
     lines = [f"{len(g.nodes)} nodes, {len(g.edges)} edges"]

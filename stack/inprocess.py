@@ -123,7 +123,7 @@ def run(compose: Compose, run_dir: Path, progress: Callable[[int], None] | None 
             for slot in steppers:
                 while bus.finished is None and slot.gate.ready(slot.tick):
                     bus.publish(slot, slot.node.step(slot.tick, slot.gate.take(slot.tick)))
-                    slot.tick += 1
+                    slot.tick += slot.node.ctx.period
                     stepped = True
             if not stepped:
                 stuck = {s.node.ctx.node_id: s.gate.missing(s.tick) for s in steppers}

@@ -53,6 +53,8 @@ class Input:
     operator: bool = False  # put by a person's tool (e-stop, resume), never by a node: --secure's operator user
     template: str | None = None  # the producer's key with its {i}, where `origin` is checked against it
     origin: str | None = None  # the message field that must equal the {i} of the key it arrived on
+    producer: str | None = None  # the producing role, from the declared dataflow
+    period: int = 1  # lockstep: the producer steps every this many ticks (set by the runtime, stack.compose)
 
     @classmethod
     def of(cls, flow: Dataflow, topic: Topic, consumer: str, name: str, **runtime: Any) -> Input:
@@ -68,6 +70,7 @@ class Input:
             delay=use.delay,
             waited=not use.latest,
             operator=operator,
+            producer=topic.producer,
             **origin,
             **runtime,
         )
@@ -103,6 +106,7 @@ class NodeContext:
     vehicle: str | None = None  # the vehicle file, resolved; its model is the robot's (services.vehicle)
     scene: Mapping[str, Any] = field(default_factory=dict)  # opaque here, validated by the robot's Scene
     restarted: frozenset[str] = frozenset()  # services the launcher restarts when they fail
+    period: int = 1  # control ticks between this node's steps (stack.gate, Multi-rate in docs/runtime.md)
 
     @property
     def node_id(self) -> str:
@@ -112,6 +116,11 @@ class NodeContext:
     def dt(self) -> float:
         """The control period, s."""
         return 1.0 / self.control_hz
+
+    @property
+    def step_dt(self) -> float:
+        """The time between this node's steps, s: what a node that integrates or filters steps by."""
+        return self.dt * self.period
 
     def seconds(self, periods: float) -> float:
         return periods / self.control_hz

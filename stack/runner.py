@@ -345,7 +345,7 @@ class LockstepRunner(NodeRunner):
         while (inputs := self._await_tick(k)) is not None:
             self.publish(self.node.step(k, inputs))
             self.stats.steps += 1
-            k += 1
+            k += self.node.ctx.period
 
     def _await_tick(self, k: int) -> dict[str, Any] | None:
         """Inputs of tick k, or None once stopped. Past the timeout: one fault, then keep waiting
@@ -411,6 +411,7 @@ class RealtimeRunner(NodeRunner):
         """Triggered nodes step on their trigger and carry its tick, so a fan-in downstream can
         match one tick's set; untriggered nodes (the plant) run on the clock and count ticks."""
         has_trigger = any(inp.trigger for inp in self.node.inputs)
+        period, window = self.node.ctx.period, -1
         k = 0
         next_at = time.monotonic()
         seen = 0
@@ -422,6 +423,9 @@ class RealtimeRunner(NodeRunner):
                     self.stats.skipped += max(0, self.triggered - seen - 1)  # newest inputs only, no backlog
                     seen = self.triggered
                     k = self.gate.trigger_tick if self.gate.trigger_tick is not None else k
+                    if period > 1 and k // period == window:
+                        continue  # a slower node steps once per period: on the first trigger in it
+                    window = k // period
                 else:
                     next_at += self.period
                     delay = next_at - time.monotonic()

@@ -100,3 +100,14 @@ def test_a_file_with_several_mistakes_lists_every_one_in_one_go(tmp_path):
         assert sum(f": {field}: " in line for line in lines) == 1, (field, lines)
     assert len(lines) == 7, lines
     assert "allowed: method," in next(line for line in lines if "colour" in line)
+
+
+def test_the_plant_and_the_drives_step_every_tick_and_the_others_may_not():
+    c = load("compose/step125.yaml", ["supervisor.period=2", "estimator.period=4"])
+    assert (c.services["supervisor"].period, c.services["estimator"].period) == (2, 4)
+    with pytest.raises(ComposeError) as err:
+        load("compose/step125.yaml", ["sim.period=2", "drive.period=3", "supervisor.period=0"])
+    lines = str(err.value).splitlines()
+    assert any("services.sim.period: 2" in line and "every control tick" in line for line in lines), lines
+    assert any("services.drive.period: 3" in line for line in lines), lines
+    assert any("services.supervisor.period" in line and "greater than or equal to 1" in line for line in lines), lines

@@ -60,6 +60,22 @@ def test_step125_climbs_distributed_equals_inprocess_and_the_recording_agrees(tm
         assert set(read["slip"][v]["per_group"]) == {"front", "middle", "rear"}
 
 
+@pytest.mark.parametrize(("supervisor", "estimator"), [(2, 2), (3, 5)])
+def test_slower_nodes_step_at_their_period_and_distributed_still_equals_inprocess(tmp_path, supervisor, estimator):
+    periods = ["--set", f"supervisor.period={supervisor}", "--set", f"estimator.period={estimator}"]
+    up_dir, in_dir = tmp_path / "up", tmp_path / "in"
+    res = holostep("up", "compose/step125.yaml", *periods, "--run-dir", str(up_dir))
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
+    summary = json.loads((up_dir / "summary.json").read_text())
+    assert summary["climbed"] and summary["gaps"] == 0
+    for node, period in (("supervisor", supervisor), ("estimator", estimator), ("sim", 1)):
+        steps = json.loads((up_dir / "stats" / f"{node}.json").read_text())["steps"]
+        assert abs(steps - summary["ticks"] / period) <= 2, (node, steps, summary["ticks"])
+    res = holostep("run", "compose/step125.yaml", "--inprocess", *periods, "--run-dir", str(in_dir))
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert json.loads((in_dir / "summary.json").read_text())["trajectory_hash"] == summary["trajectory_hash"]
+
+
 def test_same_seed_twice_is_bit_identical(tmp_path):
     hashes = []
     for name in ("a", "b"):

@@ -59,3 +59,35 @@ def test_realtime_max_age_makes_an_old_input_missing():
     gate = TickGate([Input("c", WheelCommand, "x", max_age=10.0)])
     gate.offer("c", "x", cmd(0, 0))
     assert gate.latest()["c"] is not None
+
+
+def est(tick, c):
+    return WheelReferences(tick=tick, v_ref=[c])
+
+
+def test_a_slower_producers_step_serves_each_tick_until_its_next():
+    """A producer of period 3 read with delay 1: ticks 1-3 read its tick 0, ticks 4-6 its tick 3."""
+    gate = TickGate([Input("r", WheelReferences, "wheels/ref", delay=1, period=3)])
+    assert gate.take(0) == {"r": None}
+    assert not gate.ready(1)
+    gate.offer("r", "wheels/ref", est(0, 1.0))
+    got = []
+    for k in (1, 2, 3):
+        assert gate.ready(k)
+        got.append(gate.take(k)["r"].v_ref)
+    assert got == [[1.0]] * 3
+    assert not gate.ready(4), "tick 4 reads the producer's tick 3"
+    gate.offer("r", "wheels/ref", est(3, 2.0))
+    assert [gate.take(k)["r"].v_ref for k in (4, 5, 6)] == [[2.0]] * 3
+    gate.offer("r", "wheels/ref", est(3, 9.0))  # a late copy of a step no later tick reads
+    assert not gate.ready(7)
+
+
+def test_a_slower_consumer_reads_the_ticks_it_steps_on_and_keeps_nothing_else():
+    """A node stepping on even ticks, fed every tick: tick 2 reads tick 2, not the tick 1 before it."""
+    gate = TickGate([Input("c", WheelCommand, "wheel/0/command")])
+    for t in (0, 1, 2):
+        gate.offer("c", "wheel/0/command", cmd(t, 0, torque=float(t)))
+    assert gate.take(0)["c"].torque == 0.0
+    assert gate.take(2)["c"].torque == 2.0
+    assert gate._by_tick["c"] == {}, "ticks it skipped are not held"

@@ -35,7 +35,7 @@ class EstimatorNode(Node):
         super().__init__(ctx)
         n = len(load_vehicle(ctx.vehicle).wheels)
         self.settings = ctx.settings.core()
-        self.core = SlipEstimator(self.settings, n, ctx.dt)
+        self.core = SlipEstimator(self.settings, n, ctx.step_dt)
         age = ctx.seconds(ctx.settings.max_age_periods)
         self.inputs = [Input.of(df.FLOW, df.WHEEL_COMMAND, ROLE, "reports", count=n, trigger=True, max_age=age)]
         self.outputs = [Output.of(df.SLIP_ESTIMATE, "estimate")]

@@ -27,7 +27,7 @@ class Supervisor(Node):
         vehicle = load_vehicle(ctx.vehicle)
         scene = Scene.model_validate(ctx.scene)
         realtime = ctx.mode == "realtime"
-        self.mission = Mission(ctx.settings, vehicle, scene, ctx.dt, restarted=ctx.restarted, realtime=realtime)
+        self.mission = Mission(ctx.settings, vehicle, scene, ctx.step_dt, restarted=ctx.restarted, realtime=realtime)
         self.lock = threading.Lock()  # liveliness arrives on Zenoh's thread, steps on the runner's
         self.watches_liveliness = True
         self.inputs = [
