@@ -1,10 +1,11 @@
 """Where each node's CPU goes per tick: py-spy attached to every process of a running set.
 
 `holostep up compose/flat.yaml` (11 processes and the launcher's router) runs a drive mission; once
-it has run --warmup s, `py-spy record --nonblocking` samples every node for --seconds at --rate Hz,
-and /proc gives each process's CPU over the same window. py-spy sees the Python threads only: a
-node's CPU that no Python frame accounts for was spent on Zenoh's own (Rust) threads or in the
-interpreter between frames. Each Python sample is put in the first category its stack matches
+it has run --warmup s, `py-spy record --nonblocking --gil` samples every node for --seconds at --rate
+Hz, and /proc gives each process's CPU over the same window. A sample counts only while a thread
+holds the GIL, so it is Python running (a wait or a call that releases the GIL is not); a node's
+CPU that no sample accounts for was spent on Zenoh's own (Rust) threads or in native code with the
+GIL released. Each Python sample is put in the first category its stack matches
 (CATEGORIES). Ticks in the window come from the run's mean rate, "run started" to "run finished".
 Prints one JSON object. Needs root (or ptrace rights) for py-spy.
 """
@@ -39,7 +40,7 @@ CATEGORIES = (
 
 def category(frames: list[tuple[str, str]]) -> str:
     for name, (suffix, functions) in CATEGORIES:
-        if any(f in functions and suffix in path for f, path in frames):
+        if any(f.rsplit(".", 1)[-1] in functions and suffix in path for f, path in frames):
             return name
     return "other"
 
@@ -78,7 +79,7 @@ def profile(pids: dict[str, int], seconds: float, rate: int, out: Path) -> tuple
     procs = [
         subprocess.Popen(
             [spy, "record", "--pid", str(pid), "--duration", f"{seconds:g}", "--rate", str(rate), "--format", "raw"]
-            + ["--full-filenames", "--nonblocking", "--output", str(files[node])],
+            + ["--full-filenames", "--nonblocking", "--gil", "--output", str(files[node])],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )

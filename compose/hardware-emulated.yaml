@@ -20,13 +20,13 @@ services:
       <<: &bus
         interface: udp_multicast   # python-can's, kept on loopback by services/hwbridge/bus.py
         channel: 239.74.163.2      # a --set of the channel names both: drives.channel and hwbridge.channel
-      realtime_priority: 20
       inertia: 0.017               # loaded: each wheel carries a seventh of the body
+    priority: 20                   # SCHED_FIFO, as a drive's own CPU would answer: stack/realtime.py
   hwbridge:
     module: services.hwbridge.service
     settings:
       <<: *bus
-      realtime_priority: 20      # SCHED_FIFO: services/hwbridge/realtime.py says why
+    priority: 20               # SCHED_FIFO: stack/realtime.py says why
   drive:
     module: services.drive.service
     replicas: 7

@@ -32,7 +32,7 @@ services:
       mode_of_operation: cyclic_synchronous_torque   # or profile_torque
       gear_ratio: 20.0
       heartbeat_ms: 50
-      realtime_priority: 40   # SCHED_FIFO; needs root, CAP_SYS_NICE or an rtprio limit
+    priority: 40              # SCHED_FIFO; needs root, CAP_SYS_NICE or an rtprio limit
   drive:
     module: services.drive.service
     replicas: 7

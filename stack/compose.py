@@ -38,6 +38,12 @@ class Restart(Strict):
 class Service(Strict):
     module: str = Field(description="python module with Settings and build(ctx)")
     replicas: int = Field(1, ge=1, le=64)
+    priority: int | None = Field(
+        None,
+        ge=1,
+        le=99,
+        description="SCHED_FIFO priority of its processes (needs root or CAP_SYS_NICE); None: default",
+    )
     period: int = Field(
         1, ge=1, le=1000, description="control ticks between its steps; its consumers read its newest step"
     )
@@ -58,6 +64,9 @@ class Router(Strict):
     )
     multicast: bool = Field(False, description="multicast scouting; off so runs on one network stay apart")
     secure: bool = Field(False, description="usrpwd per node and a default-deny ACL from the nodes' declarations")
+    priority: int | None = Field(
+        None, ge=1, le=99, description="SCHED_FIFO priority of the launcher, which hosts the embedded router"
+    )
     hosts: dict[str, str] = Field(
         default_factory=dict,
         description="host name -> the endpoint its router listens on for the other hosts, e.g. tcp/10.0.0.1:7447",
@@ -291,9 +300,7 @@ def period_problems(compose: Compose, roles: dict[str, tuple[str | None, int]]) 
 def role_periods(compose: Compose) -> dict[str, int]:
     """Each role's period, as its services declare it (load has checked they agree)."""
     return {
-        role: svc.period
-        for name, svc in compose.services.items()
-        if (role := service_role(compose, name)) is not None
+        role: svc.period for name, svc in compose.services.items() if (role := service_role(compose, name)) is not None
     }
 
 

@@ -160,9 +160,7 @@ def load_flow(module: str) -> Dataflow:
     return flow
 
 
-def graph(
-    flow: Dataflow, services: dict[str, tuple[str | None, int]], periods: dict[str, int] | None = None
-) -> Graph:
+def graph(flow: Dataflow, services: dict[str, tuple[str | None, int]], periods: dict[str, int] | None = None) -> Graph:
     """The process set's nodes and edges. `services` maps each service to (its role, its replicas);
     `periods` gives a role's period where the set runs it slower than every tick."""
     nodes = []

@@ -23,7 +23,7 @@ import zenoh
 
 from schemas.codec import SchemaError, decode, encode
 from schemas.messages import Event
-from stack import hosts, keys, logs, security
+from stack import hosts, keys, logs, realtime, security
 from stack.children import die_with_parent, worker_env
 from stack.commands import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
 from stack.compose import Compose, finishers
@@ -141,6 +141,7 @@ class Launcher:
         router = self.compose.router
         links = hosts.router_links(self.compose, self.host, self.certs)
         if router.embedded:
+            realtime.raise_priority(router.priority)  # before the router's threads start: they inherit it
             self.session, endpoint = open_router(
                 router.port,
                 {**links.extra, **(extra or {})},

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from stack import keys, logs, privileges, security
+from stack import keys, logs, privileges, realtime, security
 from stack.compose import Compose, build_node, finishers, owned_keys
 from stack.node import NodeStartError
 from stack.runner import NodeRunner, runner_for
@@ -64,6 +64,7 @@ def main(argv: list[str]) -> int:
     compose = Compose.model_validate_json((run_dir / "compose.json").read_text())
     replicas = compose.services[service].replicas
     logs.setup(service if replicas == 1 else f"{service}.{index}")
+    realtime.raise_priority(compose.services[service].priority)  # first: every thread started later inherits it
     try:
         node = build_node(compose, service, index, run_dir)
         node.configure()

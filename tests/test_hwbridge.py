@@ -23,6 +23,7 @@ from services.hwbridge.emulator import DriveEmulator, Motor
 from services.hwbridge.emulator import Settings as EmulatorSettings
 from stack.compose import ComposeError, load
 from stack.node import NodeContext
+from stack.realtime import raise_priority
 from tests.helpers import ROOT, alive, pids, start_holostep, wait_for_line
 
 EMULATED = "compose/hardware-emulated.yaml"
@@ -231,14 +232,20 @@ def _until(cond, timeout_s: float, what: str) -> None:
 
 # as compose/hardware-emulated.yaml runs them: drives are hardware with a CPU of their own, and
 # emulated ones starved by a loaded host miss their TPDOs, which the bridge rightly calls a fault
-EMULATED_DRIVES = EmulatorSettings(realtime_priority=20)
+EMULATED_DRIVES = EmulatorSettings()
+EMULATED_PRIORITY = 20
 
 
 def _emulator_on_its_own_threads(ctx: NodeContext) -> DriveEmulator:
-    """The emulator built on a thread of its own, so that its realtime priority passes to the bus
-    threads it starts and not to the test's own thread."""
+    """The emulator built on a thread of its own at the priority its service has, so that the
+    priority passes to the bus threads it starts and not to the test's own thread."""
     made: list[DriveEmulator] = []
-    builder = threading.Thread(target=lambda: made.append(DriveEmulator(ctx)))
+
+    def build() -> None:
+        raise_priority(EMULATED_PRIORITY)
+        made.append(DriveEmulator(ctx))
+
+    builder = threading.Thread(target=build)
     builder.start()
     builder.join()
     assert made, "the emulator did not start"

@@ -37,7 +37,6 @@ from pydantic import BaseModel, ConfigDict, Field
 from services.hwbridge import cia402
 from services.hwbridge.bus import open_bus
 from services.hwbridge.cia402 import State
-from services.hwbridge.realtime import raise_priority
 from services.hwbridge.settings import Settings as BridgeSettings
 from services.hwbridge.settings import node_ids
 from services.vehicle import load_vehicle
@@ -112,7 +111,6 @@ class Settings(BaseModel):
         "abort connection action; false: sub-index 5 is absent",
     )
     inject: list[Injection] = Field(default_factory=list)
-    realtime_priority: int | None = Field(None, ge=1, le=99, description="SCHED_FIFO priority; None: default")
 
 
 @dataclass
@@ -416,7 +414,6 @@ class DriveEmulator(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         s: Settings = ctx.settings
-        raise_priority(s.realtime_priority)
         ids = s.node_ids
         logging.getLogger("canopen").setLevel(logging.WARNING)  # one line per SDO transfer otherwise
         self.network = canopen.Network(open_bus(s.interface, s.channel))

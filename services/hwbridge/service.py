@@ -8,7 +8,6 @@ with node ID `node_ids[i]`, by default i + 1. docs/hardware.md has the bring-up.
 from __future__ import annotations
 
 from services import dataflow as df
-from services.hwbridge.realtime import raise_priority
 from services.hwbridge.settings import Settings, node_ids
 from services.plant_node import PlantNode
 from services.vehicle import load_vehicle
@@ -54,7 +53,6 @@ def check(compose) -> None:
 def build(ctx: NodeContext) -> Node:
     from services.hwbridge.plant import HwPlant  # canopen loads here, not when a compose file is checked
 
-    raise_priority(ctx.settings.realtime_priority)
     vehicle = load_vehicle(ctx.vehicle)
     n = len(vehicle.wheels)
     plant = HwPlant(ctx.settings, node_ids(ctx.settings, n), control_hz=ctx.control_hz)

@@ -51,7 +51,6 @@ class Settings(BaseModel):
     sdo_timeout_s: float = Field(0.5, gt=0, description="one SDO request's answer time")
     reset_faults: bool = Field(False, description="activate resets drives found in FAULT (an explicit operator choice)")
     link_encoders: list[LinkEncoder] | None = Field(None, description="one per vehicle link, in vehicle-file order")
-    realtime_priority: int | None = Field(None, ge=1, le=99, description="SCHED_FIFO priority; None: default")
 
 
 def node_ids(s: Settings, n_wheels: int) -> list[int]:
