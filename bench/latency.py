@@ -35,10 +35,12 @@ def one_run(hz: int, seconds: float, run_dir: Path, extra: list[str]) -> dict:
     for s in sets:
         cmd += ["--set", s]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=seconds + 120)
-    if proc.returncode != 0:
-        raise SystemExit(f"holostep up exited {proc.returncode}:\n{proc.stdout[-2000:]}")
     stats = json.loads((run_dir / "stats" / "sim.json").read_text())
-    return {"control_hz": hz, "seconds": seconds, **stats["loop_latency"]}
+    out = {"control_hz": hz, "seconds": seconds, **stats["loop_latency"]}
+    if proc.returncode != 0:  # a run that stopped on a fault is a result too: say why, keep its figures
+        why = [line for line in proc.stdout.splitlines() if line.startswith("holostep:")]
+        out.update(exit=proc.returncode, why=why[-2:])
+    return out
 
 
 def main() -> None:
@@ -62,6 +64,7 @@ def main() -> None:
                 med = {
                     k: statistics.median(r[k] for r in got) for k in ("missed_deadlines", "p50_us", "p99_us", "max_us")
                 }
+                med["failed_runs"] = sum("exit" in r for r in got)
                 out = {**got[0], **med} if len(got) == 1 else {"control_hz": hz, **med, "runs": got}
                 print(json.dumps({"variant": name, "sets": variants[name], **out}), flush=True)
 

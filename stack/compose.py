@@ -53,6 +53,7 @@ class Service(Strict):
     user: str | None = Field(
         None, description="OS user its processes run as (holostep up as root); default: the launcher's"
     )
+    role: str | None = Field(None, description="the dataflow role its module plays (set by the loader)")
 
 
 class Router(Strict):
@@ -222,6 +223,7 @@ def load(path: str | Path, sets: list[str] = ()) -> Compose:
             problems.append(str(exc))
             continue
         roles[name] = (role_of(module), svc.replicas)
+        svc.role = roles[name][0]  # kept in the model: a worker reads roles without importing every service
         try:
             module.Settings.model_validate(svc.settings)
         except pydantic.ValidationError as exc:
@@ -336,7 +338,7 @@ def role_of(module: ModuleType) -> str | None:
 
 
 def service_role(compose: Compose, service: str) -> str | None:
-    return role_of(importlib.import_module(compose.services[service].module))
+    return compose.services[service].role
 
 
 def build_node(compose: Compose, service: str, index: int, run_dir: Path) -> Node:

@@ -24,5 +24,15 @@ def raise_priority(priority: int | None) -> None:
         return
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (PermissionError, OSError) as exc:
+    except OSError as exc:
         log.warning("realtime priority %d refused (%s): running with the default scheduler", priority, exc)
+
+
+def set_priority(priority: int | None) -> None:
+    """A worker's own policy: FIFO at `priority`, or with None the default scheduler. A process forked
+    by a FIFO launcher (router.priority) inherits its policy, and a recorder at the router's priority
+    would preempt the drives; lowering one's own policy needs no privilege."""
+    if priority is not None:
+        raise_priority(priority)
+    elif os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
