@@ -5,7 +5,8 @@ drives, one per wheel, answer its state; the estimator reads all drives' reports
 turns the body state into wheel references. Every input but the plant's own state reaches its
 consumer one tick late, which is what lets lockstep run all nodes of a tick at once; the plant
 applies commands one tick late for the same reason. The recorder is not an edge: it watches
-every node's outputs as telemetry. Periods are all one tick (docs/runtime.md, The dataflow).
+every node's outputs as telemetry. Periods are one tick unless a compose file slows the estimator
+or the supervisor (docs/runtime.md, Multi-rate); the plant and the drives step every tick.
 """
 
 from __future__ import annotations

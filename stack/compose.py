@@ -81,6 +81,8 @@ class Router(Strict):
             raise ValueError("secure needs session: client (peers link to each other past the router's ACL)")
         if self.hosts and not self.embedded:
             raise ValueError("hosts needs embedded: true (each host's launcher opens its own router)")
+        if self.priority is not None and not self.embedded:
+            raise ValueError("priority needs embedded: true (it is the launcher's, which hosts the router)")
         return self
 
 
@@ -285,7 +287,13 @@ def period_problems(compose: Compose, roles: dict[str, tuple[str | None, int]]) 
         fixed = set(dataflow.load_flow(compose.dataflow).every_tick) if compose.dataflow else set()
     except (ImportError, ValueError):
         fixed = set()  # flow_problems says why
-    problems = [
+    unplaced = [
+        f"services.{n}.period: {compose.services[n].period}, but only a service with a role in a declared "
+        "dataflow may step slower: its consumers learn its period from there"
+        for n, (role, _) in roles.items()
+        if compose.services[n].period != 1 and (role is None or compose.dataflow is None)
+    ]
+    problems = unplaced + [
         f"services.{n}.period: {p}, but {role} steps every control tick (period 1) in {compose.dataflow}"
         for role, periods in by_role.items()
         if role in fixed

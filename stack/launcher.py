@@ -24,7 +24,7 @@ import zenoh
 from schemas.codec import SchemaError, decode, encode
 from schemas.messages import Event
 from stack import hosts, keys, logs, realtime, security
-from stack.children import die_with_parent, worker_env
+from stack.children import start_child, worker_env
 from stack.commands import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
 from stack.compose import Compose, finishers
 from stack.dataflow import refused_event
@@ -178,7 +178,7 @@ class Launcher:
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
-                preexec_fn=die_with_parent,
+                preexec_fn=start_child,
                 process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops us in order
                 env=worker_env(),
                 pass_fds=handed,

@@ -411,7 +411,7 @@ class RealtimeRunner(NodeRunner):
         """Triggered nodes step on their trigger and carry its tick, so a fan-in downstream can
         match one tick's set; untriggered nodes (the plant) run on the clock and count ticks."""
         has_trigger = any(inp.trigger for inp in self.node.inputs)
-        period, window = self.node.ctx.period, -1
+        period, last = self.node.ctx.period, None
         k = 0
         next_at = time.monotonic()
         seen = 0
@@ -423,11 +423,11 @@ class RealtimeRunner(NodeRunner):
                     self.stats.skipped += max(0, self.triggered - seen - 1)  # newest inputs only, no backlog
                     seen = self.triggered
                     k = self.gate.trigger_tick if self.gate.trigger_tick is not None else k
-                    if period > 1 and k // period == window:
-                        continue  # a slower node steps once per period: on the first trigger in it
-                    window = k // period
+                    if period > 1 and last is not None and k < last + period:
+                        continue  # a slower node steps at least its period apart, on the newest inputs
+                    last = k
                 else:
-                    next_at += self.period
+                    next_at += self.period * period
                     delay = next_at - time.monotonic()
                     if delay > 0:
                         self.cond.wait_for(self.stop.is_set, delay)
@@ -444,7 +444,7 @@ class RealtimeRunner(NodeRunner):
             self.publish(outputs)
             self.stats.steps += 1
             if not has_trigger:
-                k += 1
+                k += period
 
 
 def runner_for(mode: str) -> type[NodeRunner]:

@@ -111,3 +111,13 @@ def test_the_plant_and_the_drives_step_every_tick_and_the_others_may_not():
     assert any("services.sim.period: 2" in line and "every control tick" in line for line in lines), lines
     assert any("services.drive.period: 3" in line for line in lines), lines
     assert any("services.supervisor.period" in line and "greater than or equal to 1" in line for line in lines), lines
+
+
+def test_a_service_outside_the_dataflow_cannot_be_slowed_and_a_remote_router_has_no_priority():
+    with pytest.raises(ComposeError) as err:
+        load("tests/compose/sim_standins.yaml", ["sim.period=3"])
+    assert "services.sim.period: 3" in str(err.value) and "declared dataflow" in str(err.value)
+    with pytest.raises(ComposeError) as err:
+        remote = ["router.embedded=false", 'router.endpoints=["tcp/127.0.0.1:7447"]']
+        load("compose/flat.yaml", [*remote, "router.priority=5"])
+    assert "priority needs embedded: true" in str(err.value)

@@ -133,6 +133,11 @@ def test_emulated_drives_off_the_bridges_bus_are_refused_by_name():
     assert "services.drives.settings.channel" in lines[0] and "239.74.163.99" in lines[0]
     assert "services.drives.settings.node_ids" in lines[1]
     load(ROOT / EMULATED, list(on_bus("239.74.163.99")))  # both moved: one bus again
+    with pytest.raises(ComposeError) as err:
+        load(ROOT / EMULATED, ["drives.bridge=recorder"])
+    assert str(err.value).splitlines() == [
+        f"{ROOT / EMULATED}: services.drives.settings.bridge: 'recorder' is not a hardware bridge service in this file"
+    ]
 
 
 # ---- the software bus ------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import canopen
+import pydantic
 from canopen.sdo import SdoAbortedError
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -474,12 +475,20 @@ def check(compose) -> None:
     for name, svc in compose.services.items():
         if svc.module != __name__:
             continue
-        s = Settings.model_validate(svc.settings)
+        try:
+            s = Settings.model_validate(svc.settings)
+        except pydantic.ValidationError:
+            continue  # the loader reports this service's own settings
         bridge = compose.services.get(s.bridge)
-        if bridge is None:
-            problems.append(f"services.{name}.settings.bridge: no service {s.bridge!r} in this file")
+        if bridge is None or bridge.module != "services.hwbridge.service":
+            problems.append(
+                f"services.{name}.settings.bridge: {s.bridge!r} is not a hardware bridge service in this file"
+            )
             continue
-        b = BridgeSettings.model_validate(bridge.settings)
+        try:
+            b = BridgeSettings.model_validate(bridge.settings)
+        except pydantic.ValidationError:
+            continue  # the bridge's own mistakes are reported as its own
         theirs: dict[str, Any] = {"interface": b.interface, "channel": b.channel}
         if compose.vehicle is not None:  # else the bridge's own check says so
             theirs["node_ids"] = node_ids(b, len(load_vehicle(compose.vehicle).wheels))

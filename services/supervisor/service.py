@@ -10,10 +10,13 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+import pydantic
+
 from services import dataflow as df
 from services.sim.scene import Scene
 from services.supervisor.mission import Mission, MissionSettings, Notice
 from services.vehicle import load_vehicle
+from stack.compose import describe_all
 from stack.node import EventBudget, Input, Node, NodeContext, Output
 
 ROLE = df.SUPERVISOR
@@ -66,10 +69,18 @@ def build(ctx: NodeContext) -> Node:
 
 def check(compose) -> None:
     """A restarted supervisor would start driving with no memory of the fault it restarted
-    from (and the plant would hold for a fault it never hears), so it is not restartable."""
+    from (and the plant would hold for a fault it never hears), so it is not restartable. It reads
+    the scene, which a set without the sim would otherwise not check before it starts."""
+    problems = []
     for name, svc in compose.services.items():
         if svc.module == __name__ and svc.restart.policy != "no":
-            raise ValueError(
+            problems.append(
                 f"services.{name}.restart: the supervisor cannot be restarted mid-run (it would drive "
                 "without its safe stop); set policy: no"
             )
+    try:
+        Scene.model_validate(compose.scene)
+    except pydantic.ValidationError as exc:
+        problems += [f"scene.{line}" for line in describe_all(exc, Scene)]
+    if problems:
+        raise ValueError("\n".join(problems))
