@@ -26,16 +26,3 @@ def raise_priority(priority: int | None) -> None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError as exc:
         log.warning("realtime priority %d refused (%s): running with the default scheduler", priority, exc)
-
-
-def set_priority(priority: int | None) -> None:
-    """A worker's own policy: FIFO at `priority`, or with None no realtime policy. One inherited from
-    a FIFO launcher (router.priority) is dropped, since a recorder at the router's priority would
-    preempt the drives; a policy someone chose below the default (`chrt -b`, `-i`) is theirs."""
-    if priority is not None:
-        raise_priority(priority)
-    elif os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
-        try:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        except OSError as exc:
-            log.warning("could not leave the inherited realtime policy (%s)", exc)

@@ -64,7 +64,7 @@ def main(argv: list[str]) -> int:
     compose = Compose.model_validate_json((run_dir / "compose.json").read_text())
     replicas = compose.services[service].replicas
     logs.setup(service if replicas == 1 else f"{service}.{index}")
-    realtime.set_priority(compose.services[service].priority)  # first: every thread started later inherits it
+    realtime.raise_priority(compose.services[service].priority)  # first: every thread started later inherits it
     try:
         node = build_node(compose, service, index, run_dir)
         node.configure()
