@@ -68,9 +68,15 @@ def test_slower_nodes_step_at_their_period_and_distributed_still_equals_inproces
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
     summary = json.loads((up_dir / "summary.json").read_text())
     assert summary["climbed"] and summary["gaps"] == 0
-    for node, period in (("supervisor", supervisor), ("estimator", estimator), ("sim", 1)):
-        steps = json.loads((up_dir / "stats" / f"{node}.json").read_text())["steps"]
-        assert abs(steps - summary["ticks"] / period) <= 2, (node, steps, summary["ticks"])
+
+    def steps(node: str) -> int:
+        return json.loads((up_dir / "stats" / f"{node}.json").read_text())["steps"]
+
+    # against the plant's steps, not the recorded ticks: every node steps on until it is stopped, and
+    # lockstep keeps a slower node within its period and the pipeline's two ticks of the plant
+    plant = steps("sim")
+    for node, period in (("supervisor", supervisor), ("estimator", estimator)):
+        assert abs(steps(node) - plant / period) <= 3, (node, steps(node), plant)
     res = holostep("run", "compose/step125.yaml", "--inprocess", *periods, "--run-dir", str(in_dir))
     assert res.returncode == 0, res.stderr[-2000:]
     assert json.loads((in_dir / "summary.json").read_text())["trajectory_hash"] == summary["trajectory_hash"]
