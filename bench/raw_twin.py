@@ -1,6 +1,7 @@
 """The raw Zenoh twin of the default process set, for bench/lockstep.py: same processes, same keys,
 the same messages per tick with payloads of the same size, lockstep by the same rules, and no
-holostep code at all (no schemas, no runtime).
+holostep code at all (no schemas, no runtime). It receives as holostep does: keys grouped by their
+consumers' roles, one subscriber per role, its samples handled in order on one thread of ours.
 `python bench/raw_twin.py ROLE INDEX ENDPOINT TICKS SESSION BATCH`.
 
 The bench starts the plant last, once every other role's liveliness token is visible.
@@ -45,21 +46,47 @@ def session(endpoint: str, mode: str) -> zenoh.Session:
     return zenoh.open(conf)
 
 
-class Gate:
-    """Per key, the ticks that arrived; a role waits until its tick's set is there."""
+ROUTES = {  # consumer-grouped keys, as holostep's (stack.dataflow.Routes): to.<consumer roles>./<key>
+    "wheel": "to.estimator.plant.",
+    "wheels/state": "to.drive.",
+    "wheels/ref": "to.drive.",
+    "slip/estimate": "to.drive.",
+    "body/state": "to.supervisor.",
+    "supervisor/status": "to.plant.",
+}
 
-    def __init__(self) -> None:
+
+def wire(key: str) -> str:
+    """The key as it travels; the recorder's batches go as they are."""
+    route = ROUTES.get(key) or ROUTES.get(key.split("/")[0])
+    return f"{route}/{key}" if route else key
+
+
+class Gate:
+    """One subscriber over the role's keys, its samples handled in order on one thread of ours (no
+    Python on Zenoh's threads, as holostep's stack.inbox); per key, the ticks that arrived, and a role
+    waits until its tick's set is there."""
+
+    def __init__(self, s: zenoh.Session, role: str, names: dict[str, str]) -> None:
         self.cond = threading.Condition()
         self.got: dict[str, set[int]] = {}
+        self.names = names  # key -> the name a role waits on; other keys of the role are heard and dropped
+        self.sub = s.declare_subscriber(f"{NS}/to$*.{role}.$*/**", zenoh.handlers.FifoChannel(4096))
+        self.queue = self.sub.handler
+        threading.Thread(target=self._pump, daemon=True).start()
 
-    def callback(self, name: str):
-        def on(sample: zenoh.Sample) -> None:
+    def _pump(self) -> None:
+        while True:
+            try:
+                sample = self.queue.recv()
+            except zenoh.ZError:
+                return
+            name = self.names.get(str(sample.key_expr).split("/", 2)[2])
             tick = tick_of(sample.payload.to_bytes())
             with self.cond:
-                self.got.setdefault(name, set()).add(tick)
-                self.cond.notify_all()
-
-        return on
+                if name is not None:
+                    self.got.setdefault(name, set()).add(tick)
+                    self.cond.notify_all()
 
     def wait(self, wants: list[tuple[str, int]]) -> None:
         with self.cond:
@@ -71,7 +98,7 @@ class Gate:
 
 def publisher(s: zenoh.Session, key: str) -> zenoh.Publisher:
     return s.declare_publisher(
-        f"{NS}/{key}", congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
+        f"{NS}/{wire(key)}", congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
     )
 
 
@@ -95,18 +122,19 @@ class Telemetry:
             self.parts = []
 
 
+INPUTS = {  # what each role waits on: key -> name
+    "plant": {f"wheel/{i}/command": f"cmd{i}" for i in range(N)},
+    "drive": {"wheels/state": "state", "wheels/ref": "ref", "slip/estimate": "est"},
+    "estimator": {f"wheel/{i}/command": f"cmd{i}" for i in range(N)},
+    "supervisor": {"body/state": "body"},
+}
+
+
 def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int) -> None:
     s = session(endpoint, mode)
-    gate = Gate()
-    subs = []
     tel = Telemetry(s, role if role != "drive" else f"drive.{index}", batch)
-
-    def sub(key: str, name: str) -> None:
-        subs.append(s.declare_subscriber(f"{NS}/{key}", gate.callback(name)))
-
+    gate = Gate(s, role, INPUTS[role]) if role in INPUTS else None
     if role == "plant":
-        for i in range(N):
-            sub(f"wheel/{i}/command", f"cmd{i}")
         states = publisher(s, "wheels/state")
         body = publisher(s, "body/state")
         t0 = time.perf_counter()
@@ -118,9 +146,6 @@ def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int
         gate.wait([(f"cmd{i}", ticks - 1) for i in range(N)])
         print(json.dumps({"ticks": ticks, "seconds": time.perf_counter() - t0}), flush=True)
     elif role == "drive":
-        sub("wheels/state", "state")
-        sub("wheels/ref", "ref")
-        sub("slip/estimate", "est")
         cmd = publisher(s, f"wheel/{index}/command")
         token = s.liveliness().declare_token(f"{NS}/node/drive.{index}")
         for k in range(ticks):
@@ -129,8 +154,6 @@ def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int
             tel.tick()
         token.undeclare()
     elif role == "estimator":
-        for i in range(N):
-            sub(f"wheel/{i}/command", f"cmd{i}")
         est = publisher(s, "slip/estimate")
         token = s.liveliness().declare_token(f"{NS}/node/estimator")
         for k in range(ticks):
@@ -139,7 +162,6 @@ def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int
             tel.tick()
         token.undeclare()
     elif role == "supervisor":
-        sub("body/state", "body")
         refs = publisher(s, "wheels/ref")
         status = publisher(s, "supervisor/status")
         token = s.liveliness().declare_token(f"{NS}/node/supervisor")
@@ -150,14 +172,10 @@ def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int
             tel.tick()
         token.undeclare()
     elif role == "recorder":
-        count = [0]
-
-        def on_any(sample: zenoh.Sample) -> None:
-            count[0] += 1
-
-        subs.append(s.declare_subscriber(f"{NS}/telemetry/*", on_any))
+        batches = s.declare_subscriber(f"{NS}/telemetry/*", zenoh.handlers.FifoChannel(4096)).handler
         s.liveliness().declare_token(f"{NS}/node/recorder")
-        threading.Event().wait()  # until the bench kills us
+        while True:  # until the bench kills us
+            batches.recv().payload.to_bytes()
     time.sleep(0.2)
     s.close()
 

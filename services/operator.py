@@ -6,11 +6,15 @@ from __future__ import annotations
 import argparse
 
 from schemas.messages import EStop, Resume
+from services.dataflow import ESTOP, FLOW, RESUME
 from stack.commands import operator_arguments, send
+from stack.dataflow import Routes
+
+ROUTES = Routes(FLOW)  # the operator's keys travel to their consumers' roles like every other
 
 
 def cmd_estop(args: argparse.Namespace) -> int:
-    rc = send(args, "estop", EStop(source="cli", reason=args.reason), "estop")
+    rc = send(args, ROUTES.wire(ESTOP.key), EStop(source="cli", reason=args.reason), "estop")
     if rc == 0:
         print(f"holostep: e-stop sent to holostep/{args.robot}")
     return rc
@@ -19,7 +23,7 @@ def cmd_estop(args: argparse.Namespace) -> int:
 def cmd_resume(args: argparse.Namespace) -> int:
     """After a recoverable safe stop (a restarted drive): the operator's go-ahead. The supervisor
     refuses it, with an event, while a lost node is still missing or after an e-stop."""
-    rc = send(args, "resume", Resume(source="cli", reason=args.reason), "resume")
+    rc = send(args, ROUTES.wire(RESUME.key), Resume(source="cli", reason=args.reason), "resume")
     if rc == 0:
         print(f"holostep: resume sent to holostep/{args.robot} (the supervisor's events say whether it took)")
     return rc

@@ -324,6 +324,11 @@ def finishers(compose: Compose) -> set[str] | None:
     return {node_id for service, _, node_id in compose.node_ids() if service_role(compose, service) == role}
 
 
+def routes(compose: Compose) -> dataflow.Routes:
+    """Where the set's keys travel: by the declared dataflow's consumers, or to every node without one."""
+    return dataflow.Routes(dataflow.load_flow(compose.dataflow) if compose.dataflow else None)
+
+
 def owned_keys(compose: Compose) -> dict[str, dict[str, dataflow.Topic] | None] | None:
     """Each node's own output keys from the declared dataflow (what its telemetry may carry); None without one."""
     if compose.dataflow is None:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from schemas.base import Message
+from stack import keys
 
 OPERATOR = "operator"  # a person's tool (holostep estop, resume), always there to produce
 
@@ -151,6 +152,44 @@ def origin_claim(template: str, origin: str | None, key: str, msg: Message) -> s
         return None
     claimed = getattr(msg, origin, None)
     return None if template.replace("{i}", str(claimed)) == key else f"{origin}={claimed} on {key}"
+
+
+ANY = "any"  # the one route of a set with no declared dataflow: every node hears every key
+
+
+@dataclass(frozen=True)
+class Routes:
+    """Where each key goes on the wire: `to.<consumer roles>./<key>`, so that every input of a node
+    comes on one subscriber, `to$*.<role>.$*/**`, and one thread (docs/runtime.md, One receive path).
+    The runtime's own keys (events, telemetry, run start, tokens) travel as they are. Without a
+    declared dataflow every key goes to every node (`to.any.`), and each keeps what its inputs match."""
+
+    flow: Dataflow | None = None
+
+    def chunk(self, relative: str) -> str:
+        """The route chunk of a topic's key or pattern; a key of no declared topic is a bug."""
+        if self.flow is None:
+            return f"{keys.ROUTE}.{ANY}."
+        for topic in self.flow.topics:
+            if keys.matches(topic.pattern, relative) or topic.pattern == relative:
+                consumers = sorted({u.consumer for u in self.flow.uses if u.topic == topic})
+                return keys.ROUTE + "".join(f".{c}" for c in consumers) + "."
+        raise KeyError(f"{relative} is no topic of the declared dataflow")
+
+    def wire(self, relative: str) -> str:
+        """The key a producer puts (or a pattern of them), relative to the namespace."""
+        return f"{self.chunk(relative)}/{relative}" if keys.is_routed(relative) else relative
+
+    def heard(self, pattern: str) -> str:
+        """What an observer subscribes to for a key pattern, whoever its consumers are."""
+        return f"{keys.ROUTE}$*/{pattern}" if keys.is_routed(pattern) else pattern
+
+    def inbox(self, role: str | None) -> str:
+        """A node's one subscription: every key routed to its role."""
+        name = ANY if self.flow is None else role
+        if name is None:
+            raise ValueError("a node outside the declared dataflow has no route: give it a role")
+        return f"{keys.ROUTE}$*.{name}.$*/**"
 
 
 def load_flow(module: str) -> Dataflow:

@@ -23,8 +23,9 @@ from schemas.base import Message
 from schemas.codec import SchemaError, decode, decode_batch, encode, encode_batch, type_of_encoding
 from schemas.messages import Event, RunInfo
 from stack import keys
-from stack.dataflow import Topic, foreign_entry, refused_event
+from stack.dataflow import Routes, Topic, foreign_entry, refused_event
 from stack.gate import TickGate
+from stack.inbox import Inbox
 from stack.latency import LoopLatency
 from stack.node import (
     EventBudget,
@@ -67,9 +68,13 @@ class NodeRunner:
         telemetry_ticks: int = 1,
         owned: dict[str, dict[str, Topic] | None] | None = None,
         finishers: set[str] | None = None,
+        routes: Routes | None = None,
+        role: str | None = None,
     ) -> None:
         """`owned`: each node's own output keys, what a telemetry batch may carry (None: no declared
-        dataflow); `finishers`: the node ids whose run.finished ends the run (stack.compose)."""
+        dataflow); `finishers`: the node ids whose run.finished ends the run (stack.compose);
+        `routes` and `role`: where its outputs go and what its one subscription hears (no routes:
+        a set without a declared dataflow)."""
         self.node = node
         self.session = session
         self.robot = robot
@@ -96,6 +101,11 @@ class NodeRunner:
         self._entities: list[Any] = []
         self._watch_lock = threading.Lock()
         self._out_keys = output_keys(node)
+        self.routes = routes or Routes()
+        self.role = role
+        self._wire = {rel: keys.absolute(robot, self.routes.wire(rel)) for rel in self._out_keys.values()}
+        self._index = node.ctx.index
+        self._heard: dict[str, Input] = {}  # a routed key -> the input it is
         self._owned = owned
         self._finishers = finishers
         fan_in = [inp for inp in node.inputs if inp.count > 1]
@@ -107,16 +117,22 @@ class NodeRunner:
 
     # ---- wiring -------------------------------------------------------------------------
     def declare(self) -> None:
-        """Subscribers first, the liveliness token last: a visible token means ready to receive."""
-        for inp in self.node.inputs:
-            key = keys.absolute(self.robot, inp.key.format(i=self.node.ctx.index))
-            self._entities.append(self.session.declare_subscriber(key, self._on_input(inp)))
+        """Subscribers first, the liveliness token last: a visible token means ready to receive.
+        Every input comes on one subscription, handled on one thread (stack.inbox); what is not on
+        the tick's path (events, the run's start, tokens) comes by callback."""
+        if self.node.inputs:
+            inbox = self.routes.inbox(self.role)
+            for inp in self.node.inputs:
+                if not keys.matches(inbox, self.routes.wire(inp.key.format(i=self._index))):
+                    raise ValueError(f"{self.node_id}: input {inp.name} ({inp.key}) is not routed to {self.role}")
+            key = keys.absolute(self.robot, inbox)
+            self._entities.append(Inbox(self.session, key, self._on_input, name="inputs"))
         for pattern in self.node.watch:
-            key = keys.absolute(self.robot, pattern)
+            key = keys.absolute(self.robot, self.routes.heard(pattern))
             self._entities.append(self.session.declare_subscriber(key, self._on_watch))
         if self.node.watches_telemetry:
             key = keys.absolute(self.robot, f"{keys.TELEMETRY}/*")
-            self._entities.append(self.session.declare_subscriber(key, self._on_telemetry))
+            self._entities.append(Inbox(self.session, key, self._on_telemetry, name="telemetry"))
         self._entities.append(
             self.session.declare_subscriber(keys.absolute(self.robot, keys.RUN_START), self._on_start)
         )
@@ -128,31 +144,42 @@ class NodeRunner:
         token_key = keys.absolute(self.robot, f"{keys.NODE_TOKENS}/{self.node_id}")
         self._entities.append(self.session.liveliness().declare_token(token_key))
 
-    def _on_input(self, inp: Input):
-        def callback(sample: zenoh.Sample) -> None:
-            key = str(sample.key_expr)
-            try:
-                msg = decode(sample.payload.to_bytes(), sample.encoding, inp.type)
-            except SchemaError as exc:
-                self._reject(key, str(exc))
-                return
-            if inp.origin is not None and (claim := forged(inp, keys.relative(self.robot, key), msg)) is not None:
-                self._reject(key, f"forged origin: {claim}", kind="input.forged")
-                return
-            with self.cond:
-                self.stats.received[key] = self.stats.received.get(key, 0) + 1
-                if self.loop is not None and inp.name == self.loop_input:
-                    self.loop.arrived(msg.tick, time.perf_counter())
-                if self.gate.offer(inp.name, key, msg):
-                    self.triggered += 1
-                    self.cond.notify()
-                elif self.waiting_for is not None and self.gate.ready(self.waiting_for):
-                    self.cond.notify()  # one wake-up per tick, when its set is complete
+    def _input_of(self, wire: str) -> tuple[str, Input | None]:
+        """The key as its node names it, and the input it is (None: routed to the role, not to this replica)."""
+        rel = keys.unroute(keys.relative(self.robot, wire))
+        inp = self._heard.get(wire)
+        if inp is None:  # only what is this node's is kept: a flood of made-up keys must not grow it
+            pats = ((i, i.key.format(i=self._index)) for i in self.node.inputs)
+            inp = next((i for i, pat in pats if keys.matches(pat, rel)), None)
+            if inp is not None:
+                self._heard[wire] = inp
+        return rel, inp
 
-        return callback
+    def _on_input(self, sample: zenoh.Sample) -> None:
+        rel, inp = self._input_of(str(sample.key_expr))
+        if inp is None:
+            return
+        key = keys.absolute(self.robot, rel)
+        try:
+            msg = decode(sample.payload.to_bytes(), sample.encoding, inp.type)
+        except SchemaError as exc:
+            self._reject(key, str(exc))
+            return
+        if inp.origin is not None and (claim := forged(inp, rel, msg)) is not None:
+            self._reject(key, f"forged origin: {claim}", kind="input.forged")
+            return
+        with self.cond:
+            self.stats.received[key] = self.stats.received.get(key, 0) + 1
+            if self.loop is not None and inp.name == self.loop_input:
+                self.loop.arrived(msg.tick, time.perf_counter())
+            if self.gate.offer(inp.name, key, msg):
+                self.triggered += 1
+                self.cond.notify()
+            elif self.waiting_for is not None and self.gate.ready(self.waiting_for):
+                self.cond.notify()  # one wake-up per tick, when its set is complete
 
     def _on_watch(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
+        key = keys.absolute(self.robot, keys.unroute(keys.relative(self.robot, str(sample.key_expr))))
         try:
             cls = type_of_encoding(sample.encoding)
             msg = decode(sample.payload.to_bytes(), sample.encoding, cls)
@@ -253,7 +280,7 @@ class NodeRunner:
         telemetry buffer needs no lock; events go out on their own thread, unbatched."""
         puts = []
         for rel, msg in routed(self._out_keys, outputs):
-            key = keys.absolute(self.robot, rel)
+            key = self._wire[rel]
             payload, encoding, seq = self._put(key, msg)
             puts.append((key, payload, encoding, seq))
             self._telemetry.append((rel, seq, time.time(), type(msg), payload))

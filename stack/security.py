@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from stack import keys
+from stack.dataflow import Routes
 
 SECURE_DIR = "secure"
 OPERATOR_FILE = "operator"
@@ -50,13 +51,16 @@ def pattern(key: str, index: int) -> str:
     return key.replace("{i}", str(index))
 
 
-def declaration(node: Any) -> dict[str, Any]:
-    """What a built node declares, as relative key patterns: the input to its ACL."""
+def declaration(node: Any, routes: Routes, role: str | None) -> dict[str, Any]:
+    """What a built node declares, as relative key patterns as they travel (stack.dataflow.Routes):
+    the input to its ACL."""
     index = node.ctx.index
-    subscribe = {pattern(i.key, index) for i in node.inputs} | set(node.watch)
+    subscribe = {routes.heard(w) for w in node.watch}
+    if node.inputs:
+        subscribe.add(routes.inbox(role))
     if node.watches_telemetry:
         subscribe.add(f"{keys.TELEMETRY}/*")
-    put = {pattern(o.key, index) for o in node.outputs}
+    put = {routes.wire(pattern(o.key, index)) for o in node.outputs}
     if node.outputs:
         put.add(f"{keys.TELEMETRY}/{node.ctx.node_id}")
     return {
@@ -64,14 +68,14 @@ def declaration(node: Any) -> dict[str, Any]:
         "subscribe": sorted(subscribe),
         "put": sorted(put),
         "liveliness": bool(node.watches_liveliness),
-        "operator": sorted({pattern(i.key, index) for i in node.inputs if i.operator}),
+        "operator": sorted({routes.wire(pattern(i.key, index)) for i in node.inputs if i.operator}),
     }
 
 
-def write_declaration(run_dir: Path, node: Any) -> None:
+def write_declaration(run_dir: Path, node: Any, routes: Routes, role: str | None) -> None:
     folder = run_dir / SECURE_DIR / "decl"
     folder.mkdir(parents=True, exist_ok=True)
-    decl = declaration(node)
+    decl = declaration(node, routes, role)
     tmp = folder / f".{decl['node']}.json"
     tmp.write_text(json.dumps(decl, indent=2))
     tmp.rename(folder / f"{decl['node']}.json")  # atomic: the launcher never reads half a file
@@ -87,7 +91,10 @@ def read_declarations(run_dir: Path, node_ids: list[str]) -> dict[str, dict[str,
 
 
 def _intersects(a: str, b: str) -> bool:
-    return keys.matches(a, b) or keys.matches(b, a) or _chunks_intersect(a.split("/"), b.split("/"))
+    if keys.matches(a, b) or keys.matches(b, a):
+        return True
+    # a key with no wildcard meets a pattern only by matching it; two patterns are judged by chunks
+    return "*" in a and "*" in b and _chunks_intersect(a.split("/"), b.split("/"))
 
 
 def _chunks_intersect(a: list[str], b: list[str]) -> bool:
@@ -173,9 +180,10 @@ def access_control(robot: str, decls: dict[str, dict[str, Any]], peer_hosts: lis
     op = operator_keys(decls)
     if op:
         ns = [keys.absolute(robot, k) for k in op]
+        heard = sorted(k for k in subscribed if any(_intersects(k, p) for p in op))
         op_r = [
             _rule(f"{OPERATOR}/put", ["put"], "ingress", ns),
-            _rule(f"{OPERATOR}/interest", ["declare_subscriber"], "egress", ns),
+            _rule(f"{OPERATOR}/interest", ["declare_subscriber"], "egress", [keys.absolute(robot, k) for k in heard]),
         ]
         rules += op_r
         subjects.append({"id": OPERATOR, "usernames": [OPERATOR]})

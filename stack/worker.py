@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from stack import keys, logs, privileges, realtime, security
-from stack.compose import Compose, build_node, finishers, owned_keys
+from stack.compose import Compose, build_node, finishers, owned_keys, routes
 from stack.node import NodeStartError
 from stack.runner import NodeRunner, runner_for
 from stack.session import open_node
@@ -73,7 +73,7 @@ def main(argv: list[str]) -> int:
         return 1
     extra = None
     if compose.router.secure:  # the router's ACL is made from what the built nodes declare
-        security.write_declaration(run_dir, node)
+        security.write_declaration(run_dir, node, routes(compose), compose.services[service].role)
         if password is None:
             log.error("cannot start: a --secure run hands each worker its password; none was given")
             return 1
@@ -94,6 +94,8 @@ def main(argv: list[str]) -> int:
         telemetry_ticks=compose.rates.telemetry_ticks,
         owned=owned_keys(compose) if node.watches_telemetry else None,
         finishers=finishers(compose) if any(p.startswith(f"{keys.EVENTS}/") for p in node.watch) else None,
+        routes=routes(compose),
+        role=compose.services[service].role,
     )
     runner.install_signals()
     runner.declare()

@@ -22,7 +22,9 @@ import zenoh
 from lab.inspect import Recording
 from schemas.codec import decode
 from schemas.messages import Event, WheelStates
+from services.dataflow import WHEEL_STATES
 from stack.session import open_client
+from tests.helpers import ROUTES
 
 FAULT_LEVELS = ("error", "critical")
 # "moving before the kill" looks at this many ticks (1 s at 200 Hz): on a loaded machine the drives'
@@ -61,7 +63,7 @@ class Probe:
         self.session = open_client(endpoints)
         ns = f"holostep/{robot}"
         self.subs = [
-            self.session.declare_subscriber(f"{ns}/wheels/state", self._state),
+            self.session.declare_subscriber(f"{ns}/{ROUTES.heard(WHEEL_STATES.key)}", self._state),
             self.session.declare_subscriber(f"{ns}/event/**", self._event),
         ]
 

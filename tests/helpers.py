@@ -8,7 +8,11 @@ import sys
 import time
 from pathlib import Path
 
+from services.dataflow import FLOW
+from stack.dataflow import Routes
+
 ROOT = Path(__file__).resolve().parent.parent
+ROUTES = Routes(FLOW)  # where the shipped sets' keys travel: a test that puts raw must put there
 # A run whose subject is not liveness gets a longer Zenoh lease than the compose default
 # (0.5 s): on this shared 2-core host a stall of half a second made Zenoh declare live nodes
 # dead in CI (every token of a two-host run at once, each process still running), and the run

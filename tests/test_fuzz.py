@@ -35,6 +35,7 @@ import zenoh
 
 from schemas.codec import SchemaError, decode, encode, encoding_of
 from schemas.messages import Event, RunInfo, TelemetryBatch, WheelCommand, WheelStates
+from services.dataflow import WHEEL_STATES
 from services.recorder.service import Recorder
 from services.vehicle import load_vehicle
 from stack.runner import REJECT_EVENTS
@@ -48,7 +49,7 @@ from tests.fuzz import (
     keys_of_default_set,
     sample_of,
 )
-from tests.helpers import ROOT, alive, pids, start_holostep, wait_for_line
+from tests.helpers import ROOT, ROUTES, alive, pids, start_holostep, wait_for_line
 
 pytestmark = pytest.mark.slow
 
@@ -206,11 +207,13 @@ def fuzz(
     session = open_client(endpoints)
     subs = [
         session.declare_subscriber(f"{NS}/event/**", watch.on_event),
-        session.declare_subscriber(f"{NS}/wheels/state", watch.on_state),
+        session.declare_subscriber(f"{NS}/{ROUTES.heard(WHEEL_STATES.key)}", watch.on_state),
     ]
     pubs = {
         rel: session.declare_publisher(
-            f"{NS}/{rel}", congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE
+            f"{NS}/{ROUTES.wire(rel)}",
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            reliability=zenoh.Reliability.RELIABLE,
         )
         for rel in types
     }

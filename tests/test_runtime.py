@@ -14,6 +14,7 @@ import zenoh
 
 from schemas.codec import decode, encode
 from schemas.messages import Event, SlipEstimate, WheelCommand
+from stack.dataflow import Routes
 from stack.session import open_client
 from tests.helpers import ROOT, alive, holostep, pids, start_holostep, trajectory_hash, wait_for_line
 
@@ -115,13 +116,15 @@ def test_malformed_payloads_are_rejected_counted_and_the_node_keeps_stepping(tmp
         (b"\x00\xff" * 50, "application/octet-stream"),
     ]
     per_key = 20
-    for key, bad_for_key in (("holostep/toy/wheels/state", bad), ("holostep/toy/toy/gain", bad)):
+    # no declared dataflow: every key travels to every node
+    state, gain = (f"holostep/toy/{Routes().wire(k)}" for k in ("wheels/state", "toy/gain"))
+    for key, bad_for_key in ((state, bad), (gain, bad)):
         for n in range(per_key):
             payload, enc = bad_for_key[n % len(bad_for_key)]
             session.put(key, payload, encoding=zenoh.Encoding(enc))
     # a SlipEstimate with c out of range must be refused too
     ok_gain, gain_enc = encode(SlipEstimate(tick=0, method="x", e=[], cond1=[], cond2=[], c_i=[], c=0.5))
-    session.put("holostep/toy/toy/gain", ok_gain.replace(b'"c":0.5', b'"c":7.0'), encoding=gain_enc)
+    session.put(gain, ok_gain.replace(b'"c":0.5', b'"c":7.0'), encoding=gain_enc)
     out, _ = proc.communicate(timeout=120)
     sub.undeclare()
     session.close()

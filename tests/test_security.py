@@ -19,10 +19,10 @@ import zenoh
 from schemas.codec import encode, encode_batch
 from schemas.messages import BodyState, SlipEstimate, WheelCommand, WheelStates
 from stack import keys, security
-from stack.compose import build_node, load
+from stack.compose import build_node, load, routes
 from stack.node import make_event
 from stack.session import config
-from tests.helpers import holostep, start_holostep, wait_for_line
+from tests.helpers import ROUTES, holostep, start_holostep, wait_for_line
 
 FLAT = "compose/flat.yaml"
 SHORT = ["--set", "supervisor.duration_s=0.5"]
@@ -37,7 +37,7 @@ def declarations(tmp_path: Path) -> dict[str, dict]:
     decls = {}
     for service, index, node_id in compose.node_ids():
         node = build_node(compose, service, index, tmp_path)
-        decls[node_id] = security.declaration(node)
+        decls[node_id] = security.declaration(node, routes(compose), compose.services[service].role)
         node.close()
     return decls
 
@@ -49,7 +49,7 @@ def puts_of(acl: dict, subject: str) -> set[str]:
     for rid in policy["rules"]:
         rule = rules[rid]
         if rule["messages"] == ["put"] and rule["flows"] == ["ingress"]:
-            out |= {keys.relative("flat", k) for k in rule["key_exprs"]}
+            out |= {keys.unroute(keys.relative("flat", k)) for k in rule["key_exprs"]}
     return out
 
 
@@ -118,7 +118,7 @@ class Rogue(threading.Thread):
         # as drive.0 it may put wheel/0/command (that is its own key): it attacks the others
         wheels = {name: [i for i in range(7) if name != f"drive.{i}"] for name in self.opened}
         pubs = [
-            [(i, s.declare_publisher(keys.absolute("flat", f"wheel/{i}/command"))) for i in wheels[name]]
+            [(i, s.declare_publisher(keys.absolute("flat", ROUTES.wire(f"wheel/{i}/command")))) for i in wheels[name]]
             for name, s in zip(self.opened, sessions, strict=True)
         ]
         tick = 0
@@ -217,7 +217,7 @@ class Insider(Rogue):
         session = self._open(endpoint, self.user, self.user, self.passwords[self.user])
         if session is None:
             return
-        pub = session.declare_publisher(keys.absolute("flat", self.key))
+        pub = session.declare_publisher(keys.absolute("flat", ROUTES.wire(self.key)))
         tick = 0
         while not self.stop.wait(self.every_s):
             payload, encoding = self.payload(tick)
