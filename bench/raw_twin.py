@@ -1,7 +1,7 @@
 """The raw Zenoh twin of the default process set, for bench/lockstep.py: same processes, same keys,
 the same messages per tick with payloads of the same size, lockstep by the same rules, and no
 holostep code at all (no schemas, no runtime). It receives as holostep does: keys grouped by their
-consumers' roles, one subscriber per role, its samples handled in order on one thread of ours.
+consumers' roles, one subscriber per role, its samples taken in order on the role's own thread.
 `python bench/raw_twin.py ROLE INDEX ENDPOINT TICKS SESSION BATCH`.
 
 The bench starts the plant last, once every other role's liveliness token is visible.
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import sys
-import threading
 import time
 
 import zenoh
@@ -63,37 +62,29 @@ def wire(key: str) -> str:
 
 
 class Gate:
-    """One subscriber over the role's keys, its samples handled in order on one thread of ours (no
+    """One subscriber over the role's keys, its samples taken in order on the role's own thread (no
     Python on Zenoh's threads, as holostep's stack.inbox); per key, the ticks that arrived, and a role
     waits until its tick's set is there."""
 
     def __init__(self, s: zenoh.Session, role: str, names: dict[str, str]) -> None:
-        self.cond = threading.Condition()
         self.got: dict[str, set[int]] = {}
         self.names = names  # key -> the name a role waits on; other keys of the role are heard and dropped
         self.sub = s.declare_subscriber(f"{NS}/to$*.{role}.$*/**", zenoh.handlers.FifoChannel(4096))
         self.queue = self.sub.handler
-        threading.Thread(target=self._pump, daemon=True).start()
 
-    def _pump(self) -> None:
-        while True:
-            try:
-                sample = self.queue.recv()
-            except zenoh.ZError:
-                return
-            name = self.names.get(str(sample.key_expr).split("/", 2)[2])
-            tick = tick_of(sample.payload.to_bytes())
-            with self.cond:
-                if name is not None:
-                    self.got.setdefault(name, set()).add(tick)
-                    self.cond.notify_all()
+    def _take(self, sample: zenoh.Sample) -> None:
+        name = self.names.get(str(sample.key_expr).split("/", 2)[2])
+        if name is not None:
+            self.got.setdefault(name, set()).add(tick_of(sample.payload.to_bytes()))
 
     def wait(self, wants: list[tuple[str, int]]) -> None:
-        with self.cond:
-            while not all(t < 0 or t in self.got.get(name, ()) for name, t in wants):
-                self.cond.wait(1.0)
-            for name, t in wants:
-                self.got.get(name, set()).discard(t)
+        while not all(t < 0 or t in self.got.get(name, ()) for name, t in wants):
+            sample = self.queue.recv()  # the next sample, then every one queued behind it
+            while sample is not None:
+                self._take(sample)
+                sample = self.queue.try_recv()
+        for name, t in wants:
+            self.got.get(name, set()).discard(t)
 
 
 def publisher(s: zenoh.Session, key: str) -> zenoh.Publisher:
@@ -172,10 +163,11 @@ def main(role: str, index: int, endpoint: str, ticks: int, mode: str, batch: int
             tel.tick()
         token.undeclare()
     elif role == "recorder":
-        batches = s.declare_subscriber(f"{NS}/telemetry/*", zenoh.handlers.FifoChannel(4096)).handler
+        # kept: a subscriber dropped is undeclared
+        batches = s.declare_subscriber(f"{NS}/telemetry/*", zenoh.handlers.FifoChannel(4096))
         s.liveliness().declare_token(f"{NS}/node/recorder")
         while True:  # until the bench kills us
-            batches.recv().payload.to_bytes()
+            batches.handler.recv().payload.to_bytes()
     time.sleep(0.2)
     s.close()
 

@@ -186,10 +186,17 @@ class Routes:
 
     def inbox(self, role: str | None) -> str:
         """A node's one subscription: every key routed to its role."""
+        return f"{keys.ROUTE}$*.{self._role(role)}.$*/**"
+
+    def wake(self, role: str | None, node_id: str) -> str:
+        """A key in a node's inbox that no topic uses: its loop's wait ends on a local put there."""
+        return f"{keys.ROUTE}.{self._role(role)}./wake/{node_id}"
+
+    def _role(self, role: str | None) -> str:
         name = ANY if self.flow is None else role
         if name is None:
             raise ValueError("a node outside the declared dataflow has no route: give it a role")
-        return f"{keys.ROUTE}$*.{name}.$*/**"
+        return name
 
 
 def load_flow(module: str) -> Dataflow:

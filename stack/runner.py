@@ -89,7 +89,6 @@ class NodeRunner:
         self.stop = threading.Event()
         self.started = threading.Event()
         self.triggered = 0
-        self.waiting_for: int | None = None  # lockstep: the tick the loop waits on
         self._stamp = SeqStamper()
         self.telemetry_ticks = telemetry_ticks
         self._telemetry: list[tuple[str, int, float, type[Message], bytes]] = []
@@ -106,11 +105,13 @@ class NodeRunner:
         self._wire = {rel: keys.absolute(robot, self.routes.wire(rel)) for rel in self._out_keys.values()}
         self._index = node.ctx.index
         self._heard: dict[str, Input] = {}  # a routed key -> the input it is
+        self._inbox: Inbox | None = None
         self._owned = owned
         self._finishers = finishers
         fan_in = [inp for inp in node.inputs if inp.count > 1]
         clocked = mode == "realtime" and not any(inp.trigger for inp in node.inputs)
         # the plant in realtime: how long until every reply to its tick is back
+        self.clocked = clocked
         self.loop = LoopLatency(fan_in[0].count, self.period) if clocked and fan_in else None
         self.loop_input = fan_in[0].name if fan_in else None
         node.emit = self.emit
@@ -118,21 +119,27 @@ class NodeRunner:
     # ---- wiring -------------------------------------------------------------------------
     def declare(self) -> None:
         """Subscribers first, the liveliness token last: a visible token means ready to receive.
-        Every input comes on one subscription, handled on one thread (stack.inbox); what is not on
-        the tick's path (events, the run's start, tokens) comes by callback."""
+        Every input comes on one subscription, taken on the loop's thread, or for a loop that keeps
+        a clock on one thread of its own (stack.inbox); what is not on the tick's path (events,
+        the run's start, tokens) comes by callback."""
         if self.node.inputs:
             inbox = self.routes.inbox(self.role)
             for inp in self.node.inputs:
                 if not keys.matches(inbox, self.routes.wire(inp.key.format(i=self._index))):
                     raise ValueError(f"{self.node_id}: input {inp.name} ({inp.key}) is not routed to {self.role}")
-            key = keys.absolute(self.robot, inbox)
-            self._entities.append(Inbox(self.session, key, self._on_input, name="inputs"))
+            wake = keys.absolute(self.robot, self.routes.wake(self.role, self.node_id))
+            self._inbox = Inbox(self.session, keys.absolute(self.robot, inbox), wake)
+            if self.clocked:
+                self._inbox.pump(self._on_input, "inputs")
+            self._entities.append(self._inbox)
         for pattern in self.node.watch:
             key = keys.absolute(self.robot, self.routes.heard(pattern))
             self._entities.append(self.session.declare_subscriber(key, self._on_watch))
         if self.node.watches_telemetry:
             key = keys.absolute(self.robot, f"{keys.TELEMETRY}/*")
-            self._entities.append(Inbox(self.session, key, self._on_telemetry, name="telemetry"))
+            batches = Inbox(self.session, key)
+            batches.pump(self._on_telemetry, "telemetry")
+            self._entities.append(batches)
         self._entities.append(
             self.session.declare_subscriber(keys.absolute(self.robot, keys.RUN_START), self._on_start)
         )
@@ -168,15 +175,12 @@ class NodeRunner:
         if inp.origin is not None and (claim := forged(inp, rel, msg)) is not None:
             self._reject(key, f"forged origin: {claim}", kind="input.forged")
             return
-        with self.cond:
+        with self.cond:  # a clocked loop shares the gate with the thread that pumps its inputs
             self.stats.received[key] = self.stats.received.get(key, 0) + 1
             if self.loop is not None and inp.name == self.loop_input:
                 self.loop.arrived(msg.tick, time.perf_counter())
             if self.gate.offer(inp.name, key, msg):
                 self.triggered += 1
-                self.cond.notify()
-            elif self.waiting_for is not None and self.gate.ready(self.waiting_for):
-                self.cond.notify()  # one wake-up per tick, when its set is complete
 
     def _on_watch(self, sample: zenoh.Sample) -> None:
         key = keys.absolute(self.robot, keys.unroute(keys.relative(self.robot, str(sample.key_expr))))
@@ -236,6 +240,8 @@ class NodeRunner:
             self._reject(str(sample.key_expr), str(exc))
             return
         self.started.set()
+        if self._inbox is not None:
+            self._inbox.wake_soon()
         with self.cond:
             self.cond.notify_all()
 
@@ -314,10 +320,23 @@ class NodeRunner:
     def _loop(self) -> None:
         raise NotImplementedError
 
+    def _hear(self, until: float) -> None:
+        """Take what has come, waiting for it until about `until`: on the loop's thread, no lock held
+        (the callbacks of events and tokens take it)."""
+        if self._inbox is None:
+            self.stop.wait(max(0.0, until - time.monotonic()))
+        else:
+            self._inbox.take(self._on_input, until)
+
     def _wait_start(self) -> None:
-        with self.cond:
-            while not self.started.is_set() and not self.stop.is_set():
-                self.cond.wait(SIGNAL_CHECK_S)
+        """Inputs that come meanwhile are taken too: a queue left full would hold Zenoh's receive
+        thread, and with it the run's start (a flood before it, tests/test_security.py)."""
+        while not self.started.is_set() and not self.stop.is_set():
+            if self._inbox is not None and not self.clocked:
+                self._hear(time.monotonic() + SIGNAL_CHECK_S)
+                continue
+            with self.cond:
+                self.cond.wait_for(lambda: self.started.is_set() or self.stop.is_set(), SIGNAL_CHECK_S)
 
     # ---- shutdown -----------------------------------------------------------------------
     def request_stop(self, *_: Any) -> None:
@@ -328,6 +347,8 @@ class NodeRunner:
             watchdog.daemon = True
             watchdog.start()
         self.stop.set()
+        if self._inbox is not None:
+            self._inbox.wake_soon()
         with self.cond:
             self.cond.notify_all()
 
@@ -383,19 +404,17 @@ class LockstepRunner(NodeRunner):
         resends = 0
         while True:
             until = time.monotonic() + RESEND_S
-            with self.cond:
-                self.waiting_for = k
-                while not self.gate.ready(k):
-                    now = time.monotonic()
-                    if self.stop.is_set():
-                        return None
-                    if now >= until or (now >= deadline and not faulted):
-                        missing = self.gate.missing(k)
-                        break
-                    wake = until if faulted else min(until, deadline)
-                    self.cond.wait(min(wake - now, SIGNAL_CHECK_S))
-                else:
-                    return self.gate.take(k)
+            while not self.gate.ready(k):
+                now = time.monotonic()
+                if self.stop.is_set():
+                    return None
+                if now >= until or (now >= deadline and not faulted):
+                    missing = self.gate.missing(k)
+                    break
+                wake = until if faulted else min(until, deadline)
+                self._hear(min(wake, now + SIGNAL_CHECK_S))
+            else:
+                return self.gate.take(k)
             if not faulted and time.monotonic() >= deadline:
                 self._fault(k, missing)
                 faulted = True
@@ -443,10 +462,10 @@ class RealtimeRunner(NodeRunner):
         next_at = time.monotonic()
         seen = 0
         while not self.stop.is_set():
+            while has_trigger and self.triggered == seen and not self.stop.is_set():
+                self._hear(time.monotonic() + SIGNAL_CHECK_S)  # the trigger and all queued behind it
             with self.cond:
                 if has_trigger:
-                    while self.triggered == seen and not self.stop.is_set():
-                        self.cond.wait(SIGNAL_CHECK_S)
                     self.stats.skipped += max(0, self.triggered - seen - 1)  # newest inputs only, no backlog
                     seen = self.triggered
                     k = self.gate.trigger_tick if self.gate.trigger_tick is not None else k

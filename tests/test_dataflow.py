@@ -12,9 +12,10 @@ import yaml
 
 from schemas.messages import WheelStates
 from services import dataflow as df
+from stack import keys
 from stack.cli import main
 from stack.compose import ComposeError, build_node, load, process_graph
-from stack.dataflow import Dataflow, Topic, Use
+from stack.dataflow import OPERATOR, Dataflow, Routes, Topic, Use
 
 STEP = "compose/step125.yaml"
 
@@ -124,3 +125,39 @@ def test_a_telemetry_entry_must_be_one_of_its_own_nodes_outputs():
         "wheel/6/command carries WheelStates, declared WheelCommand"
     )
     assert foreign_entry(None, "anything", state) is None  # a node outside the flow: unchecked
+
+
+def test_every_key_travels_to_exactly_its_consumers_roles():
+    """A role's one subscription hears each topic it uses and none it does not; an observer's
+    pattern hears a topic whoever consumes it; the runtime's own keys travel as they are."""
+    routes = Routes(df.FLOW)
+    roles = df.FLOW.roles() - {OPERATOR}
+    for topic in df.FLOW.topics:
+        wire = routes.wire(topic.key.replace("{i}", "3"))
+        assert keys.unroute(wire) == topic.key.replace("{i}", "3")
+        assert keys.matches(routes.heard(topic.key.replace("{i}", "*")), wire)
+        consumers = {u.consumer for u in df.FLOW.uses if u.topic == topic}
+        hears = {role for role in roles if keys.matches(routes.inbox(role), wire)}
+        assert hears == consumers, (topic.key, hears)
+    for own in ("event/drive.3", "telemetry/sim", "run/start", "node/sim"):
+        assert routes.wire(own) == own and routes.heard(own) == own
+    # a node's wake-up is in its own inbox and no other role's
+    assert keys.matches(routes.inbox("drive"), routes.wake("drive", "drive.3"))
+    assert not keys.matches(routes.inbox("plant"), routes.wake("drive", "drive.3"))
+    with pytest.raises(KeyError, match="no topic"):
+        routes.wire("made/up")
+
+
+def test_a_set_without_a_declared_dataflow_routes_every_key_to_every_node():
+    routes = Routes()
+    assert routes.wire("toy/gain") == "to.any./toy/gain"
+    assert keys.matches(routes.inbox(None), routes.wire("toy/gain"))
+    assert keys.matches(routes.inbox("plant"), routes.wire("wheels/state"))
+
+
+def test_sub_chunk_wildcards_match_within_a_chunk_only():
+    assert keys.matches("to$*.plant.$*/**", "to.estimator.plant./wheel/3/command")
+    assert keys.matches("to$*.plant.$*/**", "to.plant./supervisor/status")
+    assert not keys.matches("to$*.plant.$*/**", "to.plants./x")
+    assert not keys.matches("to$*.plant.$*/**", "to.drive./plant./x")
+    assert keys.unroute("toy/gain") == "toy/gain"
