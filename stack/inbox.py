@@ -92,7 +92,6 @@ class Inbox:
     def pump(self, handle: Handle, name: str) -> None:
         """Hand every sample to `handle` as it comes, on a thread of ours: for a loop that keeps a
         clock (the plant in realtime), which must not wait on its inputs."""
-
         self._pumped = True
         self._start(lambda: self._drain(handle), name)
 

@@ -463,7 +463,7 @@ class RealtimeRunner(NodeRunner):
         seen = 0
         while not self.stop.is_set():
             while has_trigger and self.triggered == seen and not self.stop.is_set():
-                self._hear(time.monotonic() + SIGNAL_CHECK_S)  # the trigger and all queued behind it
+                self._hear(time.monotonic() + SIGNAL_CHECK_S)  # the trigger and what is queued behind it
             with self.cond:
                 if has_trigger:
                     self.stats.skipped += max(0, self.triggered - seen - 1)  # newest inputs only, no backlog
