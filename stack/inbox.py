@@ -33,7 +33,6 @@ class Inbox:
     session hears (a local put), which ends a wait whose time is up."""
 
     def __init__(self, session: zenoh.Session, key: str, wake: str | None = None) -> None:
-        self.key = key
         self._session = session
         self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(DEPTH))
         self._queue = self._sub.handler  # read apart from the subscriber, which undeclare borrows

@@ -103,7 +103,7 @@ class NodeRunner:
         self.routes = routes or Routes()
         self.role = role
         self._wire = {rel: keys.absolute(robot, self.routes.wire(rel)) for rel in self._out_keys.values()}
-        self._index = node.ctx.index
+        self._patterns = [(inp, inp.key.format(i=node.ctx.index)) for inp in node.inputs]  # {i} filled
         self._heard: dict[str, Input] = {}  # a routed key -> the input it is
         self._inbox: Inbox | None = None
         self._owned = owned
@@ -124,8 +124,8 @@ class NodeRunner:
         the run's start, tokens) comes by callback."""
         if self.node.inputs:
             inbox = self.routes.inbox(self.role)
-            for inp in self.node.inputs:
-                if not keys.matches(inbox, self.routes.wire(inp.key.format(i=self._index))):
+            for inp, pattern in self._patterns:
+                if not keys.matches(inbox, self.routes.wire(pattern)):
                     raise ValueError(f"{self.node_id}: input {inp.name} ({inp.key}) is not routed to {self.role}")
             wake = keys.absolute(self.robot, self.routes.wake(self.role, self.node_id))
             self._inbox = Inbox(self.session, keys.absolute(self.robot, inbox), wake)
@@ -156,8 +156,7 @@ class NodeRunner:
         rel = keys.unroute(keys.relative(self.robot, wire))
         inp = self._heard.get(wire)
         if inp is None:  # only what is this node's is kept: a flood of made-up keys must not grow it
-            pats = ((i, i.key.format(i=self._index)) for i in self.node.inputs)
-            inp = next((i for i, pat in pats if keys.matches(pat, rel)), None)
+            inp = next((i for i, pattern in self._patterns if keys.matches(pattern, rel)), None)
             if inp is not None:
                 self._heard[wire] = inp
         return rel, inp

@@ -71,9 +71,11 @@ def main(argv: list[str]) -> int:
     except NodeStartError as exc:
         log.error("cannot start: %s", exc)
         return 1
+    wiring = routes(compose)
+    role = compose.services[service].role
     extra = None
     if compose.router.secure:  # the router's ACL is made from what the built nodes declare
-        security.write_declaration(run_dir, node, routes(compose), compose.services[service].role)
+        security.write_declaration(run_dir, node, wiring, role)
         if password is None:
             log.error("cannot start: a --secure run hands each worker its password; none was given")
             return 1
@@ -94,8 +96,8 @@ def main(argv: list[str]) -> int:
         telemetry_ticks=compose.rates.telemetry_ticks,
         owned=owned_keys(compose) if node.watches_telemetry else None,
         finishers=finishers(compose) if any(p.startswith(f"{keys.EVENTS}/") for p in node.watch) else None,
-        routes=routes(compose),
-        role=compose.services[service].role,
+        routes=wiring,
+        role=role,
     )
     runner.install_signals()
     runner.declare()
