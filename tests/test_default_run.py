@@ -106,6 +106,7 @@ NO_CLIMB = {
 
 
 STUCK = pytest.mark.xfail(strict=True, reason="does not climb")
+STALL_S = 8.0
 
 
 @pytest.mark.parametrize(
@@ -121,6 +122,11 @@ def test_every_method_climbs_the_default_step(tmp_path, direction, method):
         f"scene.direction={direction}",
         "--set",
         "recorder.file=null",
+        # a reading that gets stuck ends after 8 s without progress, not at the 40 s limit; no climb of
+        # any method pauses that long (the slowest takes 13.5 s in all), and the rule changes nothing
+        # before it ends a run: the proposed method's trajectory hash is the README's either way
+        "--set",
+        f"supervisor.stall_s={STALL_S}",
         *sets_of(method),
         "--run-dir",
         str(tmp_path),
