@@ -122,9 +122,7 @@ def test_every_method_climbs_the_default_step(tmp_path, direction, method):
         f"scene.direction={direction}",
         "--set",
         "recorder.file=null",
-        # a reading that gets stuck ends after 8 s without progress, not at the 40 s limit; no climb of
-        # any method pauses that long (the slowest takes 13.5 s in all), and the rule changes nothing
-        # before it ends a run: the proposed method's trajectory hash is the README's either way
+        # a stuck reading ends after 8 s without progress, not at the 40 s limit: no climb pauses that long
         "--set",
         f"supervisor.stall_s={STALL_S}",
         *sets_of(method),
